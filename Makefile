@@ -21,11 +21,13 @@ $(STAMP): $(SOURCES)
 demo: $(STAMP)
 	$(VENV)/bin/prunefc demo
 
+# one pytest worker per core (pytest-xdist); every test picks free ports and waits on conditions, so
+# they run side by side
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m ''
+	$(PY) -m pytest -q -n auto -m ''
 
 bench: $(STAMP)
 	$(VENV)/bin/prunefc bench

@@ -5,19 +5,19 @@ median over repeated batches measured in this run; the speed-up is their ratio.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from prunefc.wallclock import SYSTEM, WallClock
 
-def _median_us(fn, batch: int, repeats: int) -> float:
+
+def _median_us(fn, batch: int, repeats: int, wall: WallClock = SYSTEM) -> float:
     """Median over ``repeats`` batches of the mean time of one ``fn()`` call, microseconds."""
     samples = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = wall.perf_counter()
         for _ in range(batch):
             fn()
-        samples.append((time.perf_counter() - t0) / batch * 1e6)
+        samples.append((wall.perf_counter() - t0) / batch * 1e6)
     return float(np.median(samples))
 
 
@@ -27,7 +27,7 @@ def _hover_args():
             np.full(4, 0.2, np.float32), np.array([0.1, 0.0, 0.0, 0.0], np.float32))
 
 
-def bench(quick: bool = False) -> dict[str, float | int | str]:
+def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
     """Median time of one control tick through Cython and of one float64 reference tick."""
     from cext import _kernels as K
     from cext import reference as R
@@ -40,21 +40,21 @@ def bench(quick: bool = False) -> dict[str, float | int | str]:
     for _ in range(1000):
         ctrl.tick(*args)
     batch, repeats = (2000, 15) if quick else (20000, 31)
-    result["control_tick_us"] = _median_us(lambda: ctrl.tick(*args), batch, repeats)
+    result["control_tick_us"] = _median_us(lambda: ctrl.tick(*args), batch, repeats, wall)
     packed = np.concatenate(args).astype(np.float32)
-    result["control_tick_packed_us"] = _median_us(lambda: ctrl.tick_packed(packed), batch, repeats)
+    result["control_tick_packed_us"] = _median_us(lambda: ctrl.tick_packed(packed), batch, repeats, wall)
     fx = K.AdrcController(kernels="fixed")
     fx.set_armed(True)
     fx.set_position_target(0.0, 0.0, -2.0, 0.0)
     for _ in range(1000):
         fx.tick(*args)
-    result["control_tick_fixed_us"] = _median_us(lambda: fx.tick(*args), batch, repeats)
+    result["control_tick_fixed_us"] = _median_us(lambda: fx.tick(*args), batch, repeats, wall)
 
     ref = R.ReferenceController(K.paper_params())
     a64 = [np.asarray(a, float) for a in args]
     sp = np.array([0.0, 0.0, -2.0, 0.0])
     rb, rr = (50, 7) if quick else (300, 9)
-    result["reference_tick_us"] = _median_us(lambda: ref.tick(*a64, sp, 0, True), rb, rr)
+    result["reference_tick_us"] = _median_us(lambda: ref.tick(*a64, sp, 0, True), rb, rr, wall)
     result["control_tick_speedup"] = result["reference_tick_us"] / result["control_tick_us"]
     return result
 

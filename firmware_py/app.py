@@ -32,7 +32,6 @@ import math
 import select
 import sys
 import threading
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +40,7 @@ from prunefc import hilcodec
 from prunefc.airframe import Airframe, load_airframe
 from prunefc.dialect import mavlink
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
+from prunefc.wallclock import SYSTEM, WallClock
 
 from . import vehicle as V
 from .clock import HilClock, MonotonicClock
@@ -139,8 +139,11 @@ class _TlogStamper:
 class Firmware:
     """One firmware instance: core, vehicle logic, parameters, scheduler, links."""
 
-    def __init__(self, config: FirmwareConfig, core=None, airframe: Airframe | None = None) -> None:
+    def __init__(self, config: FirmwareConfig, core=None, airframe: Airframe | None = None,
+                 wall: WallClock = SYSTEM) -> None:
         self.config = config
+        #: every wall-time reading of the firmware and its links (tests inject a ManualClock)
+        self.wall = wall
         self.sysid = int(config.sysid)
         self.compid = int(config.compid)
         self.airframe = airframe or load_airframe(config.airframe)
@@ -150,34 +153,34 @@ class Firmware:
             core = FlightCore(self.airframe, controller=config.controller or "adrc",
                               kernels=config.kernels or "float32")
         self.core = core
-        self.vehicle = V.Vehicle(core, self.airframe)
+        self.vehicle = V.Vehicle(core, self.airframe, wall)
         self.params = self._build_params(config.param_file)
         self._apply_cli_overrides()
         self.state = MeasuredState()
-        self.clock = HilClock() if config.lockstep else MonotonicClock()
-        self.scheduler = Scheduler()
+        self.clock = HilClock() if config.lockstep else MonotonicClock(wall)
+        self.scheduler = Scheduler(wall)
         self.telemetry = Telemetry(self)
         self.handler = GcsHandler(self)
         self._tlog_writer = None
         tlog = None
         if config.tlog:
-            self._tlog_writer = TlogWriter(config.tlog)
+            self._tlog_writer = TlogWriter(config.tlog, wall=wall)
             tlog = _TlogStamper(self._tlog_writer, self)
         self.gcs_links: list[GcsLink] = [
-            GcsLink("gcs", config.gcs_port, config.gcs_remote, self.sysid, self.compid, config.bind_host, tlog),
-            GcsLink("api", config.api_port, config.api_remote, self.sysid, self.compid, config.bind_host, tlog),
+            GcsLink("gcs", config.gcs_port, config.gcs_remote, self.sysid, self.compid, config.bind_host, tlog, wall),
+            GcsLink("api", config.api_port, config.api_remote, self.sysid, self.compid, config.bind_host, tlog, wall),
         ]
         self.signing_timestamps: SigningTimestampStore | None = None
         if config.signing_key is not None:
             ts_path = config.signing_ts_file or (config.param_file + ".sigts" if config.param_file else None)
-            self.signing_timestamps = SigningTimestampStore(ts_path)
+            self.signing_timestamps = SigningTimestampStore(ts_path, wall=wall)
             start = self.signing_timestamps.start()
             for link_id, lk in enumerate(self.gcs_links):
                 lk.enable_signing(config.signing_key, link_id, self.signing_timestamps, start)
             if self.signing_timestamps.error:
                 self.notices.append((SEV_ERROR, self.signing_timestamps.error))
         self.hil = HilLink(config.hil_host, config.hil_port, self.sysid, self.compid,
-                           tlog=tlog if config.tlog_hil else None)
+                           tlog=tlog if config.tlog_hil else None, wall=wall)
         self._peers: dict[str, tuple[str, int] | None] = {lk.name: None for lk in self.gcs_links}
         self._param_queue: list[tuple[GcsLink, int]] = []
         self._rx: list = []
@@ -320,7 +323,7 @@ class Firmware:
 
     def plant_alive(self) -> bool:
         """True while the HIL link delivers states (the last one less than 1 s of wall time ago)."""
-        return self.hil.connected and self.state.valid and time.monotonic() - self.state.wall < PLANT_SILENT_S
+        return self.hil.connected and self.state.valid and self.wall.monotonic() - self.state.wall < PLANT_SILENT_S
 
     def deform_command(self):
         """Commanded arm lengths and folds (the core's)."""
@@ -376,7 +379,7 @@ class Firmware:
         if self.config.lockstep:
             if s.ticked_usec == s.time_usec:
                 return
-        elif time.monotonic() - s.wall > 0.1:
+        elif self.wall.monotonic() - s.wall > 0.1:
             return   # real time: a state this old is no basis for a command (the plant stops the motors)
         t = s.time_usec
         s.ticked_usec = t
@@ -440,7 +443,7 @@ class Firmware:
             if s.t_quat == s.t_state and s.t_quat != s.time_usec:
                 s.time_usec = s.t_quat
                 s.valid = True
-                s.wall = time.monotonic()
+                s.wall = self.wall.monotonic()
                 if not self._plant_was_alive:
                     self._plant_was_alive = True
                     self.statustext(f"plant connected, time {s.time_usec / 1e6:.3f} s", SEV_INFO)
@@ -480,7 +483,7 @@ class Firmware:
             self.statustext("plant link silent: no state for 1 s", SEV_WARNING)
         if alive:
             return
-        now = time.monotonic()
+        now = self.wall.monotonic()
         if now >= self._wall_hb_next:
             self._wall_hb_next = now + 1.0
             self.telemetry.heartbeat(self.now_us())
@@ -496,7 +499,7 @@ class Firmware:
         """Run until :meth:`stop`, KeyboardInterrupt, or ``duration_s`` of wall time; returns an exit status."""
         for level, text in self.notices:
             self.statustext(text, level)
-        end = None if duration_s is None else time.monotonic() + duration_s
+        end = None if duration_s is None else self.wall.monotonic() + duration_s
         try:
             if self.config.lockstep:
                 self._run_lockstep(end)
@@ -546,7 +549,7 @@ class Firmware:
     def _run_lockstep(self, end: float | None) -> None:
         sched_stop = self._stop
         while not sched_stop.is_set():
-            if end is not None and time.monotonic() >= end:
+            if end is not None and self.wall.monotonic() >= end:
                 break
             if not self.hil.connected:
                 self.hil.ensure_connected()
@@ -574,7 +577,7 @@ class Firmware:
         clock = self.clock
         spin_us = self.config.spin_us
         while not self._stop.is_set():
-            if end is not None and time.monotonic() >= end:
+            if end is not None and self.wall.monotonic() >= end:
                 break
             if not self.hil.connected:
                 self.hil.ensure_connected()

@@ -7,23 +7,23 @@ and the C plant; the issue asks for at least 20,000 (20x real time at 1 kHz).
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from prunefc.wallclock import SYSTEM, WallClock
 
-def _closed_loop_rate(seconds: float, controller: str = "adrc") -> float:
+
+def _closed_loop_rate(seconds: float, controller: str = "adrc", wall: WallClock = SYSTEM) -> float:
     from prunefc import loop
     from prunefc.airframe import load_airframe
 
     af = load_airframe("paper")
     loop.run(af, 0.2, controller=controller, initial_position=(0, 0, -3), on_ground=False, record=False)  # warm-up
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     loop.run(af, seconds, controller=controller, initial_position=(0, 0, -3), on_ground=False, record=False)
-    return seconds * 1000.0 / (time.perf_counter() - t0)
+    return seconds * 1000.0 / (wall.perf_counter() - t0)
 
 
-def _core_tick_us(n: int, controller: str = "adrc") -> float:
+def _core_tick_us(n: int, controller: str = "adrc", wall: WallClock = SYSTEM) -> float:
     from firmware_py.core import FlightCore
     from prunefc.airframe import load_airframe
 
@@ -40,10 +40,10 @@ def _core_tick_us(n: int, controller: str = "adrc") -> float:
     folds = np.zeros(4, f)
     batches = []
     for _ in range(7):
-        t0 = time.perf_counter()
+        t0 = wall.perf_counter()
         for k in range(n):
             core.tick(k * 1000, pos, vel, quat, om, lens, folds)
-        batches.append((time.perf_counter() - t0) / n * 1e6)
+        batches.append((wall.perf_counter() - t0) / n * 1e6)
     return float(np.median(batches))
 
 

@@ -5,18 +5,19 @@ scheduler reads only :meth:`now_us`; the application decides which clock drives 
 """
 from __future__ import annotations
 
-import time
+from prunefc.wallclock import SYSTEM, WallClock
 
 
 class MonotonicClock:
     """Wall-clock time since construction, integer microseconds (real-time mode)."""
 
-    def __init__(self) -> None:
-        self._t0 = time.monotonic_ns()
+    def __init__(self, wall: WallClock = SYSTEM) -> None:
+        self._wall = wall
+        self._t0 = wall.monotonic_ns()
 
     def now_us(self) -> int:
         """Microseconds since boot."""
-        return (time.monotonic_ns() - self._t0) // 1000
+        return (self._wall.monotonic_ns() - self._t0) // 1000
 
 
 class HilClock:

@@ -11,7 +11,6 @@ messages onto them and results onto replies (table in docs/mavlink.md).
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 from prunefc.dialect import mavlink
@@ -94,7 +93,7 @@ class GcsHandler:
 
     def _stream_notice(self, kind: str, reason: str, link) -> None:
         self.refused_setpoints += 1
-        now = time.monotonic()
+        now = self.fw.wall.monotonic()
         if now - self._last_notice.get(kind, -1e9) >= self.notice_interval_s:
             self._last_notice[kind] = now
             self.fw.statustext(reason, SEV_WARNING, link)
@@ -255,7 +254,7 @@ class GcsHandler:
     def _heartbeat(self, link, msg) -> None:
         # a ground station's heartbeat (not another autopilot's): the GCS-lost failsafe watches these
         if msg.get_srcSystem() != self.fw.sysid and msg.type in (_m.MAV_TYPE_GCS, _m.MAV_TYPE_ONBOARD_CONTROLLER):
-            self.fw.vehicle.gcs_heartbeat(self.fw.now_us(), time.monotonic())
+            self.fw.vehicle.gcs_heartbeat(self.fw.now_us(), self.fw.wall.monotonic())
 
     # --- time --------------------------------------------------------------------------------------
     def _timesync(self, link, msg) -> None:

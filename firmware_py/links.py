@@ -11,12 +11,12 @@ from __future__ import annotations
 import errno
 import select
 import socket
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner
+from prunefc.wallclock import SYSTEM, WallClock
 
 from .atomicfile import atomic_write
 
@@ -85,9 +85,9 @@ def parse_into(parser: Any, data: bytes, counters: LinkCounters, out: list) -> N
 _SIGNING_EPOCH_S = 1420070400
 
 
-def signing_timestamp_now() -> int:
+def signing_timestamp_now(wall: WallClock = SYSTEM) -> int:
     """The signing timestamp of the wall clock now (monotonic across restarts as long as the clock is)."""
-    return int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+    return int((wall.time() - _SIGNING_EPOCH_S) * 1e5)
 
 
 #: how far ahead of the timestamps in use a reservation on disk reaches (10 us units: one minute)
@@ -108,8 +108,9 @@ class SigningTimestampStore:
     unreadable file counts as nothing stored (the wall clock still applies).
     """
 
-    def __init__(self, path: str | None, reserve: int = SIGNING_RESERVE) -> None:
+    def __init__(self, path: str | None, reserve: int = SIGNING_RESERVE, wall: WallClock = SYSTEM) -> None:
         self.path = path
+        self.wall = wall
         self.reserve = int(reserve)
         self.limit = 0          # no timestamp at or beyond this may be sent before a new reservation
         self.writes = 0
@@ -129,7 +130,7 @@ class SigningTimestampStore:
 
     def start(self) -> int:
         """The first timestamp of this run (and a reservation ahead of it)."""
-        ts = max(signing_timestamp_now(), self.load())
+        ts = max(signing_timestamp_now(self.wall), self.load())
         self.ensure(ts)
         return ts
 
@@ -221,8 +222,9 @@ class GcsLink:
     """
 
     def __init__(self, name: str, bind_port: int, remote: tuple[str, int] | None, sysid: int, compid: int = 1,
-                 bind_host: str = "127.0.0.1", tlog=None) -> None:
+                 bind_host: str = "127.0.0.1", tlog=None, wall: WallClock = SYSTEM) -> None:
         self.name = name
+        self.wall = wall
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:  # room for bursts (a parameter upload, a fuzzer) while a control tick runs
@@ -257,7 +259,7 @@ class GcsLink:
         timestamp monotonic across restarts; ``start`` is this run's first one.
         """
         self.timestamps = timestamps or SigningTimestampStore(None)
-        wall = signing_timestamp_now()
+        wall = signing_timestamp_now(self.wall)
         for m in (self.mav, self.parser):
             m.signing.secret_key = key
             m.signing.link_id = link_id
@@ -306,7 +308,7 @@ class GcsLink:
             # pymavlink adds 1 per frame; follow the wall clock too, or after a long run a peer that
             # starts later (its clock = its wall clock) takes our stream for one a minute in the past
             sg = self.mav.signing
-            now = signing_timestamp_now()
+            now = signing_timestamp_now(self.wall)
             if now > sg.timestamp:
                 sg.timestamp = now
             self.timestamps.ensure(sg.timestamp)    # reserved on disk before it is used
@@ -329,14 +331,14 @@ class GcsLink:
             if self.signed:
                 # our notion of "now" for the one-minute window of new streams follows the wall clock
                 sg = self.parser.signing
-                sg.timestamp = max(sg.timestamp, signing_timestamp_now())
+                sg.timestamp = max(sg.timestamp, signing_timestamp_now(self.wall))
             parse_into(self.parser, data, self.counters, out)
             # a datagram carries whole frames: a leftover partial frame is a dropped one
             if _reset_parser(self.parser):
                 self.counters.rx_dropped += 1
             if len(out) > before:
                 self.peer = addr
-                self.peer_seen_wall = time.monotonic()
+                self.peer_seen_wall = self.wall.monotonic()
                 if self.tlog is not None:
                     for m in out[before:]:
                         self.tlog.write(m.get_msgbuf())
@@ -369,9 +371,11 @@ class HilLink:
     by :attr:`connected` turning False and :attr:`disconnects` counting it.
     """
 
-    def __init__(self, host: str, port: int, sysid: int, compid: int = 1, retry_s: float = 0.2, tlog=None) -> None:
+    def __init__(self, host: str, port: int, sysid: int, compid: int = 1, retry_s: float = 0.2, tlog=None,
+                 wall: WallClock = SYSTEM) -> None:
         from prunefc.mavwire import Framer
 
+        self.wall = wall
         self.host = host
         self.port = port
         self.sock: socket.socket | None = None
@@ -412,7 +416,7 @@ class HilLink:
         """Try to connect if not connected and the retry interval has passed; True when connected."""
         if self.sock is not None:
             return True
-        now = time.monotonic()
+        now = self.wall.monotonic()
         if now < self._next_try:
             return False
         self._next_try = now + self.retry_s
@@ -447,7 +451,7 @@ class HilLink:
         """
         if self.sock is None or self._conn_bytes or self._mute_reported:
             return False
-        now = time.monotonic() if now is None else now
+        now = self.wall.monotonic() if now is None else now
         if now - self._connected_at < timeout_s:
             return False
         self._mute_reported = True
@@ -474,14 +478,14 @@ class HilLink:
         if self.sock is None:
             return False
         view = memoryview(data)
-        deadline = time.monotonic() + 1.0
+        deadline = self.wall.monotonic() + 1.0
         while view:
             try:
                 n = self.sock.send(view)
                 view = view[n:]
             except (BlockingIOError, InterruptedError):
                 # the plant is not reading: wait for it briefly rather than tear a frame in half
-                left = deadline - time.monotonic()
+                left = deadline - self.wall.monotonic()
                 if left <= 0 or not select.select([], [self.sock], [], left)[1]:
                     self.counters.tx_errors += 1
                     self._drop()
@@ -522,7 +526,7 @@ class HilLink:
             self._bad_seen = sc.bad
         self.counters.rx_bytes += total
         if total:
-            self.last_rx_wall = time.monotonic()
+            self.last_rx_wall = self.wall.monotonic()
         return total
 
     def _feed(self, data: bytes, out: list) -> None:

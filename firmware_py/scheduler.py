@@ -23,13 +23,12 @@ What is counted, per task (docs/mavlink.md, "Timing"):
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-_perf_ns = time.perf_counter_ns
+from prunefc.wallclock import SYSTEM, WallClock
 
 
 @dataclass
@@ -121,9 +120,14 @@ class Task:
 
 
 class Scheduler:
-    """Runs :class:`Task` objects at their fixed rates on a clock given by the caller."""
+    """Runs :class:`Task` objects at their fixed rates on a clock given by the caller.
 
-    def __init__(self) -> None:
+    ``wall`` measures the execution times (its high-resolution counter); a test
+    passes a :class:`prunefc.wallclock.ManualClock` to make them exact.
+    """
+
+    def __init__(self, wall: WallClock = SYSTEM) -> None:
+        self._perf_ns = wall.perf_counter_ns
         self.tasks: list[Task] = []
         self._by_name: dict[str, Task] = {}
 
@@ -161,9 +165,10 @@ class Scheduler:
             # triggered early (lockstep tick ahead of the grid): account against now
             release = now_us
             late = 0
-        t0 = _perf_ns()
+        perf_ns = self._perf_ns
+        t0 = perf_ns()
         task.fn(now_us)
-        exec_ns = _perf_ns() - t0
+        exec_ns = perf_ns() - t0
         task.stats.record(exec_ns, late, late * 1000 + exec_ns > task.deadline_us * 1000)
         task.next_release_us = release + period
 
@@ -174,9 +179,10 @@ class Scheduler:
         period to be late against; a run longer than the task's deadline still
         counts as a deadline miss.
         """
-        t0 = _perf_ns()
+        perf_ns = self._perf_ns
+        t0 = perf_ns()
         fn(now_us)
-        exec_ns = _perf_ns() - t0
+        exec_ns = perf_ns() - t0
         task.stats.record(exec_ns, 0, exec_ns > task.deadline_us * 1000)
 
     def run_due(self, now_us: int, skip: Task | None = None) -> int:

@@ -16,7 +16,6 @@ nothing.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -166,7 +165,7 @@ class Telemetry:
         return [_m.MAVLink_extended_sys_state_message(_m.MAV_VTOL_STATE_UNDEFINED, self.fw.vehicle.landed_state)]
 
     def _build_system_time(self, now_us: int) -> list:
-        return [_m.MAVLink_system_time_message(time.time_ns() // 1000, _ms(now_us))]
+        return [_m.MAVLink_system_time_message(self.fw.wall.time_ns() // 1000, _ms(now_us))]
 
     def _build_attitude(self, now_us: int) -> list:
         s = self.fw.state

@@ -17,9 +17,9 @@ accounting of the control task), ``fw_telemetry_task_p50_us``,
 from __future__ import annotations
 
 import socket
-import time
 
 from prunefc.dialect import mavlink
+from prunefc.wallclock import SYSTEM, WallClock
 
 
 def _state_frames(mav, m, t_usec: int, z: float) -> bytes:
@@ -33,7 +33,7 @@ def _state_frames(mav, m, t_usec: int, z: float) -> bytes:
     return out
 
 
-def measure(ticks: int = 5000, controller: str = "adrc") -> dict[str, float]:
+def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTEM) -> dict[str, float]:
     """Run ``ticks`` lockstep ticks of the firmware against pre-packed states; return the figures."""
     from .app import Firmware, FirmwareConfig
 
@@ -52,7 +52,7 @@ def measure(ticks: int = 5000, controller: str = "adrc") -> dict[str, float]:
         fw._poll_hil(0)
         fw._on_hil_messages()
         fw.vehicle.arm()
-        start = time.perf_counter()
+        start = wall.perf_counter()
         for k in range(1, ticks):
             plant_end.send(frames[k])
             fw._poll_hil(0)
@@ -62,13 +62,13 @@ def measure(ticks: int = 5000, controller: str = "adrc") -> dict[str, float]:
                 plant_end.recv(65536)
             except BlockingIOError:
                 pass
-        wall = time.perf_counter() - start
+        elapsed = wall.perf_counter() - start
         ctl = fw.scheduler.summary(fw.t_control)
         tel = fw.scheduler.summary(fw.t_telemetry)
     finally:
         fw.close()
         plant_end.close()
-    tick_us = 1e6 * wall / (ticks - 1)
+    tick_us = 1e6 * elapsed / (ticks - 1)
     return {"fw_tick_us": tick_us, "fw_ticks_per_s": 1e6 / tick_us,
             "fw_control_task_p50_us": ctl.exec_p50_us, "fw_control_task_p99_us": ctl.exec_p99_us,
             "fw_control_task_max_us": ctl.exec_max_us, "fw_telemetry_task_p50_us": tel.exec_p50_us}

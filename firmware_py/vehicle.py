@@ -24,10 +24,10 @@ Decisions (docs/mavlink.md, "Vehicle logic"):
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 from firmware_py.params import Param
+from prunefc.wallclock import SYSTEM, WallClock
 
 # MAV_RESULT values (common.xml)
 ACCEPTED = 0
@@ -106,8 +106,10 @@ class Outcome:
 class Vehicle:
     """Arming, takeoff/land sequencing, setpoint checks and the geofence around one FlightCore."""
 
-    def __init__(self, core, airframe) -> None:
+    def __init__(self, core, airframe, wall: WallClock = SYSTEM) -> None:
         self.core = core
+        # the GCS-lost failsafe needs both firmware and wall time to pass (a held plant must not trip it)
+        self._wall = wall
         self.airframe = airframe
         self.values = {name: p.default for name, p in FIRMWARE_PARAMS.items()}
         self.armed = False
@@ -220,7 +222,7 @@ class Vehicle:
         gcs_to = vals["FS_GCS_TIMEOUT"]
         if gcs_to > 0.0 and self.gcs_seen_us is not None:
             if not self.gcs_lost:
-                if now_us - self.gcs_seen_us > gcs_to * 1e6 and time.monotonic() - self.gcs_seen_wall > gcs_to:
+                if now_us - self.gcs_seen_us > gcs_to * 1e6 and self._wall.monotonic() - self.gcs_seen_wall > gcs_to:
                     self.gcs_lost = True
                     self._gcs_lost_us = now_us
                     self.failsafes += 1

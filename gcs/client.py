@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from collections import deque
 from typing import Any, Callable, Iterable
 
@@ -36,6 +35,7 @@ import numpy as np
 
 from prunefc.attitude import quaternion_from_euler
 from prunefc.dialect import use_with_mavutil
+from prunefc.wallclock import SYSTEM, WallClock
 
 _m = use_with_mavutil()
 
@@ -71,18 +71,19 @@ def command_name(command: int) -> str:
     return entry.name if entry else f"command {command}"
 
 
-def wait_on_condition(cond: threading.Condition, predicate: Callable[[], Any], seconds: float) -> Any:
+def wait_on_condition(cond: threading.Condition, predicate: Callable[[], Any], seconds: float,
+                      wall: WallClock = SYSTEM) -> Any:
     """``predicate()``'s first truthy value, re-checked whenever ``cond`` is notified; None after ``seconds``.
 
     Each wait is capped at 0.1 s, so a predicate that turns true without a notify is still seen.
     """
-    deadline = time.monotonic() + seconds
+    deadline = wall.monotonic() + seconds
     with cond:
         while True:
             value = predicate()
             if value:
                 return value
-            left = deadline - time.monotonic()
+            left = deadline - wall.monotonic()
             if left <= 0:
                 return None
             cond.wait(min(left, 0.1))
@@ -108,7 +109,8 @@ class StatusTextAssembler:
 
     CHUNK = 50
 
-    def __init__(self, max_age_s: float = 2.0, max_pending: int = 32) -> None:
+    def __init__(self, max_age_s: float = 2.0, max_pending: int = 32, wall: WallClock = SYSTEM) -> None:
+        self._wall = wall
         self.max_age_s = max_age_s
         self.max_pending = max_pending
         self._pending: dict[tuple, dict] = {}
@@ -116,7 +118,7 @@ class StatusTextAssembler:
 
     def feed(self, msg, now: float | None = None) -> list[tuple[int, str]]:
         """Take one STATUSTEXT; returns the (severity, text) now complete (also stale ones flushed)."""
-        now = time.monotonic() if now is None else now
+        now = self._wall.monotonic() if now is None else now
         out = self.flush_stale(now)
         text = _text(msg.text)
         msg_id = int(getattr(msg, "id", 0) or 0)
@@ -144,7 +146,7 @@ class StatusTextAssembler:
 
     def flush_stale(self, now: float | None = None) -> list[tuple[int, str]]:
         """Give out texts whose chunks stopped arriving ``max_age_s`` ago, gaps marked ``[...]``."""
-        now = time.monotonic() if now is None else now
+        now = self._wall.monotonic() if now is None else now
         for k in [k for k, t in self._done.items() if now - t >= self.max_age_s]:
             del self._done[k]          # ids are reused after 65535 texts: forget them once stale
         stale = [k for k, e in self._pending.items() if now - e["t"] >= self.max_age_s]
@@ -172,9 +174,10 @@ class Vehicle:
 
     def __init__(self, url: str = "udpin:127.0.0.1:14540", timeout: float = 10.0, tlog: str | None = None,
                  sysid: int = GCS_SYSID, compid: int = GCS_COMPID, log: Callable[[str], None] | None = None,
-                 signing_key: bytes | None = None, signing_link_id: int = 0):
+                 signing_key: bytes | None = None, signing_link_id: int = 0, wall: WallClock = SYSTEM):
         from pymavlink import mavutil
 
+        self.wall = wall
         self.url = url
         self.timeout = timeout
         self.log = log or (lambda text: None)
@@ -184,11 +187,11 @@ class Vehicle:
         self.signed = signing_key is not None
         if self.signed:
             from firmware_py.links import harden_signature_check, signing_timestamp_now
-            self._signing_now = signing_timestamp_now
+            self._signing_now = lambda: signing_timestamp_now(wall)
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=lambda *_: False,
-                                    initial_timestamp=signing_timestamp_now(), link_id=signing_link_id)
+                                    initial_timestamp=signing_timestamp_now(wall), link_id=signing_link_id)
             harden_signature_check(self.conn.mav)   # a forged frame must not lock the vehicle's stream out
-        self._st = StatusTextAssembler()
+        self._st = StatusTextAssembler(wall=wall)
         self.target_system = 0
         self.target_component = 0
         self.latest: dict[str, Any] = {}
@@ -204,7 +207,7 @@ class Vehicle:
         self._tlog = None
         if tlog:
             from prunefc.tlog import TlogWriter
-            self._tlog = TlogWriter(tlog)
+            self._tlog = TlogWriter(tlog, wall=wall)
         self._listeners: list[Callable[[Any], None]] = []
         self._stop = threading.Event()
         self._last_hb_wall = 0.0
@@ -242,7 +245,7 @@ class Vehicle:
                 self._tlog.write(msg.get_msgbuf())
 
     def _heartbeat(self) -> None:
-        self._last_hb_wall = time.monotonic()
+        self._last_hb_wall = self.wall.monotonic()
         self._last_hb_vehicle_ms = self.time_boot_ms
         self.send(_m.MAVLink_heartbeat_message(_m.MAV_TYPE_GCS, _m.MAV_AUTOPILOT_INVALID, 0, 0,
                                                _m.MAV_STATE_ACTIVE, 3))
@@ -255,7 +258,7 @@ class Vehicle:
                 msg = None
             if msg is not None:
                 self._on_message(msg)
-            now = time.monotonic()
+            now = self.wall.monotonic()
             if now - self._last_hb_wall >= 1.0 or self.time_boot_ms - self._last_hb_vehicle_ms >= 500:
                 try:
                     self._heartbeat()
@@ -280,7 +283,7 @@ class Vehicle:
             elif mtype == "STATUSTEXT":
                 # long texts come in chunks: keep and print them whole
                 for severity, text in self._st.feed(msg):
-                    self.statustexts.append((time.monotonic(), severity, text))
+                    self.statustexts.append((self.wall.monotonic(), severity, text))
                     self.log(f"vehicle: {text}")
             elif mtype == "COMMAND_ACK":
                 self._acks.append(msg)
@@ -300,7 +303,7 @@ class Vehicle:
     def wait_until(self, predicate: Callable[[], Any], timeout: float | None = None, what: str = "condition") -> Any:
         """Block until ``predicate()`` is truthy (checked on every message); GcsError on timeout."""
         seconds = self.timeout if timeout is None else timeout
-        value = wait_on_condition(self._cond, predicate, seconds)
+        value = wait_on_condition(self._cond, predicate, seconds, self.wall)
         if not value:
             raise GcsError(f"timed out after {seconds:g} s waiting for {what}")
         return value
@@ -316,7 +319,7 @@ class Vehicle:
         return self.wait_until(fresh, timeout, mtype)
 
     def statustexts_since(self, t_wall: float) -> list[str]:
-        """Texts the vehicle sent since wall time ``t_wall`` (``time.monotonic()``)."""
+        """Texts the vehicle sent since wall time ``t_wall`` (``self.wall.monotonic()``)."""
         with self._cond:
             return [text for t, _, text in self.statustexts if t >= t_wall]
 
@@ -324,17 +327,17 @@ class Vehicle:
     def wait_heartbeat(self, timeout: float | None = None) -> tuple[int, int]:
         """Wait for the autopilot's HEARTBEAT; returns (system, component) and targets them from now on."""
         timeout = self.timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
+        deadline = self.wall.monotonic() + timeout
         while not self.target_system:
             # the firmware's heartbeat runs on its own clock, which stands still while a lockstep plant
             # holds: ask for one (broadcast target) rather than wait for it
             self.send(_m.MAVLink_command_long_message(0, 0, _m.MAV_CMD_REQUEST_MESSAGE, 0,
                                                       _m.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
             try:
-                self.wait_until(lambda: self.target_system, min(0.5, max(0.0, deadline - time.monotonic())),
+                self.wait_until(lambda: self.target_system, min(0.5, max(0.0, deadline - self.wall.monotonic())),
                                 "the vehicle's HEARTBEAT")
             except GcsError:
-                if time.monotonic() >= deadline:
+                if self.wall.monotonic() >= deadline:
                     raise GcsError(f"no HEARTBEAT from a vehicle on {self.url} within {timeout:g} s "
                                    f"(is the firmware running?)") from None
         return self.target_system, self.target_component
@@ -350,7 +353,7 @@ class Vehicle:
         """
         p = list(params) + [0.0] * (7 - len(params))
         timeout = self.timeout if timeout is None else timeout
-        t0 = time.monotonic()
+        t0 = self.wall.monotonic()
         name = command_name(command)
         with self._cond:
             for stale in [a for a in self._acks if a.command == command]:
@@ -370,7 +373,7 @@ class Vehicle:
         with self._cond:
             self._acks.remove(ack)
         if check and ack.result != _m.MAV_RESULT_ACCEPTED:
-            time.sleep(0.02)   # the reason's STATUSTEXT goes out just before the ACK; let the reader catch up
+            self.wall.sleep(0.02)   # the reason's STATUSTEXT goes out just before the ACK; let the reader catch up
             reasons = [t for t in self.statustexts_since(t0)]
             why = f": {reasons[-1]}" if reasons else ""
             raise GcsError(f"{name} refused ({result_name(ack.result)}){why}", ack.result)
@@ -430,7 +433,7 @@ class Vehicle:
         """
         mask = POSITION_NO_YAW_MASK if yaw is None else POSITION_YAW_MASK
         target = (f32(x), f32(y), f32(z))
-        t0 = time.monotonic()
+        t0 = self.wall.monotonic()
         words = ("setpoint", "rejected", "refused")
         deadline = t0 + self.timeout
         while True:
@@ -464,7 +467,7 @@ class Vehicle:
             refusal = self._setpoint_refusal(t0, words)
             if refusal:
                 raise GcsError(f"goto {x:g} {y:g} {z:g} refused: {refusal}")
-            if time.monotonic() > deadline:
+            if self.wall.monotonic() > deadline:
                 raise GcsError(f"goto {x:g} {y:g} {z:g}: the firmware never echoed the target "
                                f"(POSITION_TARGET_LOCAL_NED) within {self.timeout:g} s")
         if wait:
@@ -499,7 +502,7 @@ class Vehicle:
         with ``duration`` the target is re-sent every 0.1 s of vehicle time
         for that many seconds of vehicle time before returning.
         """
-        t0 = time.monotonic()
+        t0 = self.wall.monotonic()
         mask = ATTITUDE_ONLY_MASK | (64 if thrust is None else 0)
         deadline = t0 + (self.timeout if timeout is None else timeout)
 
@@ -525,7 +528,7 @@ class Vehicle:
                 raise GcsError(f"attitude refused: {refusal}")
             if in_mode():
                 break
-            if time.monotonic() > deadline:
+            if self.wall.monotonic() > deadline:
                 raise GcsError("attitude: the firmware never reported attitude mode (HEARTBEAT custom_mode 3)")
         if duration:
             end_ms = self.time_boot_ms + duration * 1000
@@ -600,15 +603,15 @@ class Vehicle:
     def watch(self, duration: float | None = None, rate: float = 2.0,
               out: Callable[[str], None] = lambda line: print(line, flush=True)) -> None:
         """Print :meth:`status_line` ``rate`` times a wall second, for ``duration`` s (None: until Ctrl-C)."""
-        end = None if duration is None else time.monotonic() + duration
-        while end is None or time.monotonic() < end:
+        end = None if duration is None else self.wall.monotonic() + duration
+        while end is None or self.wall.monotonic() < end:
             out(self.status_line())
-            time.sleep(1.0 / max(rate, 0.1))
+            self.wall.sleep(1.0 / max(rate, 0.1))
 
     # -- parameters
     def param_get(self, name: str, timeout: float | None = None) -> float:
         """Read one parameter (``PARAM_REQUEST_READ`` -> ``PARAM_VALUE``)."""
-        t0 = time.monotonic()
+        t0 = self.wall.monotonic()
         with self._cond:
             self.params.pop(name, None)
         for _ in range(3):
@@ -627,7 +630,7 @@ class Vehicle:
         """Set one parameter; returns the value now in force; GcsError if the firmware kept another value."""
         if len(name) > 16:
             raise GcsError(f"param set {name}: names have at most 16 characters")
-        t0 = time.monotonic()
+        t0 = self.wall.monotonic()
         ptype = self.params.get(name, (0.0, _m.MAV_PARAM_TYPE_REAL32))[1]
         with self._cond:
             self.params.pop(name, None)
@@ -646,7 +649,7 @@ class Vehicle:
             refusal = self._setpoint_refusal(t0, (name, "param"))
             raise GcsError(f"param set {name}: " + (refusal or f"no PARAM_VALUE within {timeout or self.timeout:g} s"))
         if f32(got) != f32(value):
-            time.sleep(0.02)
+            self.wall.sleep(0.02)
             refusal = self._setpoint_refusal(t0, (name, "param", "refused", "outside"))
             raise GcsError(f"param set {name} = {value:g} refused (value stays {got:g})"
                            + (f": {refusal}" if refusal else ""))
@@ -660,14 +663,14 @@ class Vehicle:
             self.param_index.clear()
             self.param_count = -1
         self.send(_m.MAVLink_param_request_list_message(self.target_system, self.target_component))
-        deadline = time.monotonic() + timeout
+        deadline = self.wall.monotonic() + timeout
         self.wait_until(lambda: self.param_count >= 0, timeout, "the first PARAM_VALUE")
         while True:
             try:
                 self.wait_until(lambda: len(self.param_index) >= self.param_count, 1.0, "all PARAM_VALUEs")
                 break
             except GcsError:
-                if time.monotonic() > deadline:
+                if self.wall.monotonic() > deadline:
                     raise GcsError(f"param list: got {len(self.param_index)} of {self.param_count} "
                                    f"parameters in {timeout:g} s") from None
                 missing = [i for i in range(self.param_count) if i not in self.param_index]

@@ -15,6 +15,7 @@ import threading
 from typing import Any
 
 from prunefc.dialect import mavlink
+from prunefc.wallclock import SYSTEM, WallClock
 
 from .client import GcsError, StatusTextAssembler, wait_on_condition
 
@@ -24,7 +25,9 @@ _m = mavlink()
 class SimControl:
     """A UDP client of the simulator's control port."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 4561, timeout: float = 10.0) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 4561, timeout: float = 10.0,
+                 wall: WallClock = SYSTEM) -> None:
+        self.wall = wall
         self.addr = (host, port)
         self.timeout = timeout
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -33,7 +36,7 @@ class SimControl:
         self.mav.robust_parsing = True
         self.latest: dict[str, Any] = {}
         self.statustexts: list[str] = []
-        self._st = StatusTextAssembler()
+        self._st = StatusTextAssembler(wall=wall)
         self._acks: list[Any] = []
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -78,7 +81,7 @@ class SimControl:
         self.close()
 
     def _wait(self, predicate, timeout: float | None, what: str):
-        value = wait_on_condition(self._cond, predicate, self.timeout if timeout is None else timeout)
+        value = wait_on_condition(self._cond, predicate, self.timeout if timeout is None else timeout, self.wall)
         if not value:
             raise GcsError(f"sim control: timed out waiting for {what}")
         return value

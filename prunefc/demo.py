@@ -22,10 +22,11 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 TARGET = (2.0, 4.0, -6.0)
 FOLD_DEG = 30.0
@@ -52,7 +53,7 @@ def _max_err(samples, t0: float, t1: float) -> float:
     return float(np.max(np.linalg.norm(pts - np.array(TARGET), axis=1))) if len(pts) else float("nan")
 
 
-def fly(out: Path, say=print) -> dict:
+def fly(out: Path, say=print, wall: WallClock = SYSTEM) -> dict:
     """Fly the mission; returns the summary dictionary."""
     from gcs import Vehicle
 
@@ -61,7 +62,7 @@ def fly(out: Path, say=print) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     samples: dict = {"pos": [], "arm": [], "load": [], "timing": None}
     phases: dict[str, float] = {}
-    wall0 = time.monotonic()
+    wall0 = wall.monotonic()
     cfg = StackConfig(lockstep=True, log_dir=str(out / "logs"), sim_tlog=str(out / "hil.tlog"), sim_tlog_every=10)
     with Stack(cfg) as st, Vehicle(st.endpoints()["gcs_url"], tlog=str(out / "gcs.tlog"), timeout=15) as v:
         say(f"demo: sim pid {st.sim.pid} and firmware pid {st.fw.pid} in lockstep; GCS at {st.endpoints()['gcs_url']}")
@@ -93,7 +94,7 @@ def fly(out: Path, say=print) -> dict:
         "deadline_misses": int(samples["timing"].deadline_misses) if samples["timing"] else -1,
         "landed_at_ned": [float(c) for c in landed],
         "sim_time_s": phases["end"],
-        "wall_time_s": time.monotonic() - wall0,
+        "wall_time_s": wall.monotonic() - wall0,
     }
     summary["ok"] = bool(summary["hold_max_error_m"] < 0.05 and summary["deform_max_error_m"] < 0.05
                          and abs(summary["arm1_length_m"]["meas"] - EXTEND_M) < 1e-3

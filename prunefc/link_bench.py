@@ -27,10 +27,11 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 from .placement import colocate
 
@@ -56,7 +57,7 @@ def _pingpong_client(port: int) -> None:
                 sock.sendall(out)
 
 
-def pingpong_rate(seconds: float) -> float:
+def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
     """Round trips per second of the bare pymavlink HIL exchange (server here, client a child process)."""
     from prunefc.dialect import mavlink
 
@@ -93,12 +94,12 @@ def pingpong_rate(seconds: float) -> float:
         for k in range(200):                        # warm up
             exchange(k * 1000)
         n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
+        t0 = wall.perf_counter()
+        while wall.perf_counter() - t0 < seconds:
             for _ in range(100):
                 exchange((200 + n) * 1000)
                 n += 1
-        rate = n / (time.perf_counter() - t0)
+        rate = n / (wall.perf_counter() - t0)
         conn.close()
         return rate
     finally:
@@ -123,7 +124,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def lockstep_run(seconds: float) -> dict[str, float]:
+def lockstep_run(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
     """Sim and firmware as two processes in lockstep, hovering at 1 m: ticks per wall second and CPU per tick.
 
     ``lockstep_ticks_per_s`` is what the user gets; the CPU microseconds each
@@ -142,10 +143,10 @@ def lockstep_run(seconds: float) -> dict[str, float]:
             v.wait_heartbeat()
             v.arm()
             v.takeoff(1.0)
-            t_a, w_a = _plant_time_usec(sim), time.perf_counter()
+            t_a, w_a = _plant_time_usec(sim), wall.perf_counter()
             cpu_a = (_cpu_s(st.sim.pid), _cpu_s(st.fw.pid))
-            time.sleep(seconds)
-            t_b, w_b = _plant_time_usec(sim), time.perf_counter()
+            wall.sleep(seconds)
+            t_b, w_b = _plant_time_usec(sim), wall.perf_counter()
             cpu_b = (_cpu_s(st.sim.pid), _cpu_s(st.fw.pid))
     ticks = (t_b - t_a) / 1000.0
     per_tick = [(b - a) * 1e6 / ticks if ticks > 0 else float("nan") for a, b in zip(cpu_a, cpu_b)]
@@ -158,7 +159,7 @@ def lockstep_rate(seconds: float) -> float:
     return lockstep_run(seconds)["lockstep_ticks_per_s"]
 
 
-def realtime_jitter(seconds: float) -> dict[str, float]:
+def realtime_jitter(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
     """The 1 kHz control task at 1x real time, seen at the plant, plus the firmware's own deadline count."""
     from gcs import Vehicle
 
@@ -174,9 +175,9 @@ def realtime_jitter(seconds: float) -> dict[str, float]:
             v.wait_heartbeat()
             v.arm()
             v.takeoff(1.0, timeout=60)
-            t0 = time.monotonic()
+            t0 = wall.monotonic()
             first = len(timing)
-            time.sleep(seconds)
+            wall.sleep(seconds)
             window = timing[max(first - 1, 0):]
             st.stop()
         t_ns = np.load(arrivals)

@@ -15,9 +15,10 @@ left alone: there the two processes have their own clocks and may overlap.
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Sequence
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 
 def _cpu_idle_times() -> dict[int, int]:
@@ -34,10 +35,10 @@ def _cpu_idle_times() -> dict[int, int]:
     return out
 
 
-def idlest_cpu(cpus: Sequence[int], sample_s: float = 0.05) -> int:
+def idlest_cpu(cpus: Sequence[int], sample_s: float = 0.05, wall: WallClock = SYSTEM) -> int:
     """The CPU of ``cpus`` with the most idle time over the next ``sample_s`` seconds (the first on a tie)."""
     a = _cpu_idle_times()
-    time.sleep(sample_s)
+    wall.sleep(sample_s)
     b = _cpu_idle_times()
     return max(sorted(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
 

@@ -21,10 +21,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from firmware_py._adrc import kernels_available
+from prunefc.wallclock import SYSTEM, WallClock
+
 from . import runner
 from .airframe import load_airframe
 from .scenario import list_scenarios, load_scenario
-from firmware_py._adrc import kernels_available
 
 #: what the paper says for each experiment (Section 4), in brief
 PAPER_CLAIMS = {
@@ -221,7 +223,7 @@ def write_report(results, names, controllers, path: Path, meta: dict, figures: l
     path.write_text("\n".join(lines) + "\n")
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
     """Entry point; returns 0 (runs done and files written; missed floors are reported, not errors)."""
     import time
     args = build_parser().parse_args(argv)
@@ -240,23 +242,24 @@ def main(argv: list[str] | None = None) -> int:
     fixed = not args.no_fixed and kernels_available("fixed")
     if not args.no_fixed and not fixed:
         notes.append("fixed-point kernels (cext._kernels_fixed) are not built: no fixed-point runs")
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     try:
         results, run_notes = run_all(names, controllers, fixed, args.quick, args.transport, not args.no_progress)
     except runner.TransportUnavailable as exc:
         print(f"prunefc reproduce: {exc} (use --transport inprocess)", file=sys.stderr)
         return 3
-    wall = time.perf_counter() - t0
+    elapsed = wall.perf_counter() - t0
     notes += run_notes + [f"{k[0]} {k[1]}/{k[2]}: {n}" for k, r in results.items() for n in r.notes]
     written = draw_figures(results, figdir)
-    meta = {"generated": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "quick": args.quick,
-            "transport": args.transport, "runs": len(results), "wall_time_s": wall, "notes": notes}
+    meta = {"generated": _dt.datetime.fromtimestamp(wall.time(), _dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "quick": args.quick,
+            "transport": args.transport, "runs": len(results), "wall_time_s": elapsed, "notes": notes}
     write_report(results, names, controllers, out / "report.md", meta, written)
     doc = {**meta, "runs": [r.to_json(extra=True) for r in results.values()], "floors": floor_rows(results),
            "paper_claims": {n: PAPER_CLAIMS[n] for n in names}, "figures": [str(p.relative_to(out)) for p in written]}
     (out / "results.json").write_text(json.dumps(doc, indent=2) + "\n")
     missed = [r for r in doc["floors"] if r["passed"] is False]
-    print(f"{len(results)} runs in {wall:.0f} s; {len(written)} figures, report.md and results.json in {out}; "
+    print(f"{len(results)} runs in {elapsed:.0f} s; {len(written)} figures, report.md and results.json in {out}; "
           f"{sum(1 for r in doc['floors'] if r['passed'])}/{len(doc['floors'])} floors met, {len(missed)} missed",
           file=sys.stderr)
     for r in missed:

@@ -17,11 +17,12 @@ next to its computation below and in docs/results.md.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 from . import metrics as M
 from .airframe import Airframe, load_airframe
@@ -179,18 +180,18 @@ def _attitude_reference_from_twin(scn, af, controller, kernels, duration, params
         notes.append("in-process twin differs from this MAVLink run: pitch_recovery_s not measured")
 
 
-def _run_inprocess(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params):
+def _run_inprocess(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params, wall: WallClock = SYSTEM):
     from . import loop
     contacts = [(c.t_start, c.t_end, c.force_body, c.point_body) for c in scn.contacts]
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     traj = loop.run(af, duration, controller=controller, kernels=kernels, schedule=loop_schedule(scn, af),
                     wind=(scn.wind_steady_ned, scn.wind_w20), contacts=contacts, seed=scn.seed, params=params,
                     initial_position=scn.initial_position_ned, on_ground=not scn.initial_hover)
-    wall = time.perf_counter() - t0
+    elapsed = wall.perf_counter() - t0
     refused = [f"t={t:g} s {kind} {args} refused: {res}" for t, kind, args, res in traj.events
                if res is False or (isinstance(res, tuple) and res and res[0] is False)]
     # in process there is no scheduler and no wall-clock deadline: nothing can be missed
-    return traj, wall, 0, refused
+    return traj, elapsed, 0, refused
 
 
 # ---------------------------------------------------------------- metrics

@@ -40,11 +40,12 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 from . import hilcodec, loop
 from .airframe import Airframe
@@ -173,7 +174,7 @@ def run(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: fl
 
 
 def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params,
-              keep_dir: str | None):
+              keep_dir: str | None, wall: WallClock = SYSTEM):
     from gcs.client import GcsError, Vehicle
     from gcs.sim import SimControl
 
@@ -195,7 +196,7 @@ def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, durati
     telemetry: dict[str, list] = {"eso": [], "att": [], "timing": []}
     notes: list[str] = []
     v = sc = None
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     try:
         sim = procs.start("sim", sim_args)
         _wait_port(hil, sim, procs)
@@ -230,8 +231,8 @@ def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, durati
             sc.resume()
         if sim.wait(timeout=RUN_TIMEOUT_S) != 0:
             raise RuntimeError(f"sim exited with {sim.returncode}: {procs.log('sim')}")
-        wall = time.perf_counter() - t0
-        time.sleep(0.05)   # the last telemetry datagrams
+        elapsed = wall.perf_counter() - t0
+        wall.sleep(0.05)   # the last telemetry datagrams
     except StartFailure:
         shutil.rmtree(work, ignore_errors=True)
         raise
@@ -250,7 +251,7 @@ def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, durati
             shutil.copytree(work, keep_dir, dirs_exist_ok=True)
         shutil.rmtree(work, ignore_errors=True)
     misses = max((t.deadline_misses for t in telemetry["timing"] if t.task_id == 0), default=0)
-    return traj, wall, int(misses), notes
+    return traj, elapsed, int(misses), notes
 
 
 def _mavlink():
@@ -258,15 +259,15 @@ def _mavlink():
     return mavlink()
 
 
-def _wait_port(port: int, proc: subprocess.Popen, procs: _Procs) -> None:
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline:
+def _wait_port(port: int, proc: subprocess.Popen, procs: _Procs, wall: WallClock = SYSTEM) -> None:
+    deadline = wall.monotonic() + START_TIMEOUT_S
+    while wall.monotonic() < deadline:
         if proc.poll() is not None:
             raise StartFailure(f"sim exited at start: {procs.log('sim')}")
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
-        time.sleep(0.05)
+        wall.sleep(0.05)
     raise StartFailure("sim did not open its HIL port")
 
 

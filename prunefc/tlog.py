@@ -20,9 +20,10 @@ from __future__ import annotations
 import os
 import struct
 import threading
-import time
 from pathlib import Path
 from typing import BinaryIO, Iterator
+
+from .wallclock import SYSTEM, WallClock
 
 _STAMP = struct.Struct(">Q")
 
@@ -31,9 +32,9 @@ _STAMP = struct.Struct(">Q")
 LOCKSTEP_EPOCH_USEC = 1_577_836_800_000_000
 
 
-def wall_usec() -> int:
+def wall_usec(wall: WallClock = SYSTEM) -> int:
     """Wall-clock Unix time in microseconds (MAVProxy's tlog clock)."""
-    return time.time_ns() // 1000
+    return wall.time_ns() // 1000
 
 
 class TlogWriter:
@@ -45,24 +46,25 @@ class TlogWriter:
     loses at most the last fraction of a second, never the older records.
     """
 
-    def __init__(self, path: str | os.PathLike, flush_every_s: float = 0.5):
+    def __init__(self, path: str | os.PathLike, flush_every_s: float = 0.5, wall: WallClock = SYSTEM):
+        self._wall = wall
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: BinaryIO | None = open(self.path, "wb", buffering=1 << 16)
         self._lock = threading.Lock()
         self._flush_every = flush_every_s
-        self._last_flush = time.monotonic()
+        self._last_flush = wall.monotonic()
         self.records = 0
 
     def write(self, frame: bytes, time_usec: int | None = None) -> None:
         """Record one raw frame, stamped ``time_usec`` (default: wall clock now)."""
-        stamp = wall_usec() if time_usec is None else int(time_usec)
+        stamp = wall_usec(self._wall) if time_usec is None else int(time_usec)
         with self._lock:
             if self._fh is None:
                 return
             self._fh.write(_STAMP.pack(stamp) + bytes(frame))
             self.records += 1
-            now = time.monotonic()
+            now = self._wall.monotonic()
             if now - self._last_flush >= self._flush_every:
                 self._fh.flush()
                 self._last_flush = now

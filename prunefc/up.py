@@ -17,10 +17,11 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
+
+from prunefc.wallclock import SYSTEM, WallClock
 
 _READY = re.compile(r"prunefc-sim ready hil=tcp:([\d.]+):(\d+) control=(?:udp:([\d.]+):(\d+)|none)")
 
@@ -218,7 +219,7 @@ def _stop(proc: subprocess.Popen | None, kill: bool = False, grace: float = 5.0)
         pass
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
     """``prunefc up``: start both, print the endpoints, run until Ctrl-C or one of them exits."""
     ap = argparse.ArgumentParser(prog="prunefc up", description="Start the plant simulator and the firmware as "
                                  "separate processes; Ctrl-C stops both.")
@@ -271,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"prunefc up: the {which} exited (status {rc}); stopping the other", file=sys.stderr)
                 code = 1
                 break
-            time.sleep(0.2)
+            wall.sleep(0.2)
     except KeyboardInterrupt:
         pass
     finally:

@@ -7,16 +7,15 @@ varying rotor commands and a contact event, through the public ``Plant.step``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from prunefc.airframe import load_airframe
+from prunefc.wallclock import SYSTEM, WallClock
 
 from .plant import Plant
 
 
-def _workload(plant: Plant, n_steps: int) -> float:
+def _workload(plant: Plant, n_steps: int, wall: WallClock = SYSTEM) -> float:
     """Run ``n_steps`` of the benchmark manoeuvre; returns the wall time in seconds."""
     af = plant.airframe
     plant.reset(position_ned=(0.0, 0.0, -6.0), on_ground=False)
@@ -30,10 +29,10 @@ def _workload(plant: Plant, n_steps: int) -> float:
     flip = (k // 500) % 2 == 0
     lengths = np.where(flip[:, None], af.arm_length_max, af.arm_length_min) * np.ones((1, 4))
     folds = np.where(flip[:, None], 0.5, -0.5) * np.array([[1.0, -1.0, 1.0, -1.0]])
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     for i in range(n_steps):
         plant.step(rotor[i], lengths[i], folds[i])
-    return time.perf_counter() - t0
+    return wall.perf_counter() - t0
 
 
 def steps_per_second(backend: str, n_steps: int, repeats: int = 3) -> float:

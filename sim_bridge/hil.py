@@ -38,7 +38,6 @@ import select
 import socket
 import struct
 import sys
-import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -49,6 +48,7 @@ from prunefc import hilcodec
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Framer, Layout, Scanner
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
+from prunefc.wallclock import SYSTEM, WallClock
 
 from .world import World, WorldClock, usec
 
@@ -300,8 +300,9 @@ class HilServer:
     """The plant's side of the HIL link; see the module docstring for the protocol."""
 
     def __init__(self, plant, world: World | None = None, config: HilConfig | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None, wall: WallClock = SYSTEM) -> None:
         self.plant = plant
+        self.wall = wall          # pacing, the silence watchdog and arrival stamps (tests inject a ManualClock)
         self.world = world or World()
         self.cfg = config or HilConfig()
         if self.cfg.on_silence not in ON_SILENCE:
@@ -336,7 +337,7 @@ class HilServer:
         self._stop = False
         self._exit_code = 0
         self._tlog: TlogWriter | None = None
-        self._last_rx = time.monotonic()
+        self._last_rx = self.wall.monotonic()
         self._silent = False
         self._silence_reported_at = 0.0
         self._freerun = False
@@ -369,7 +370,7 @@ class HilServer:
         self.length_cmd = np.asarray(self.plant.arm_lengths, dtype=np.float64)
         self.fold_cmd = np.asarray(self.plant.fold_angles, dtype=np.float64)
         if self.cfg.tlog:
-            self._tlog = TlogWriter(self.cfg.tlog)
+            self._tlog = TlogWriter(self.cfg.tlog, wall=self.wall)
         self.holds = deque(self.world.hold_ticks())
         self.clock.apply(self.plant)
         self._check_hold()
@@ -403,7 +404,7 @@ class HilServer:
         self.conn = conn
         self.stats.connections += 1
         self.log(f"firmware connected from {addr[0]}:{addr[1]} at t={self.plant.time_s:.3f} s")
-        self._last_rx = time.monotonic()
+        self._last_rx = self.wall.monotonic()
         if not self.held:
             self._send_state()
 
@@ -474,9 +475,9 @@ class HilServer:
         """``HIL_ACTUATOR_CONTROLS`` (wire order: time_usec, flags, controls[16], mode): in lockstep, step."""
         time_usec, flags = fields[0], fields[1]
         if self.cfg.arrivals is not None and len(self._arrivals) < 10_000_000:
-            self._arrivals.append(time.monotonic_ns())
+            self._arrivals.append(self.wall.monotonic_ns())
         self.rotor_cmd = decode_rotors(fields[2:6], self.speed_max)
-        self._last_rx = time.monotonic()
+        self._last_rx = self.wall.monotonic()
         if self._silent:
             self._silent = False
             if self.stats.silences:
@@ -738,7 +739,7 @@ class HilServer:
             self.bind()
         if not self._started:
             self.start()
-        wall0 = time.monotonic()
+        wall0 = self.wall.monotonic()
         self._last_rx = wall0
         try:
             while not self._stop:
@@ -746,7 +747,7 @@ class HilServer:
                     self._lockstep_burst()
                     if self._stop:
                         break
-                now = time.monotonic()
+                now = self.wall.monotonic()
                 rlist = [self.conn if self.conn is not None else self.listener]
                 if self.ctrl is not None:
                     rlist.append(self.ctrl)
@@ -758,7 +759,7 @@ class HilServer:
                         self._read_firmware()
                     elif sock is self.ctrl:
                         self._read_control()
-                now = time.monotonic()
+                now = self.wall.monotonic()
                 self._realtime_steps(now)
                 self._watchdog(now)
                 if now - self._last_hb >= 1.0:
@@ -766,7 +767,7 @@ class HilServer:
                     if self.peers:
                         self._send_ctrl(self._heartbeat_msg())
         finally:
-            self.stats.wall_s = time.monotonic() - wall0
+            self.stats.wall_s = self.wall.monotonic() - wall0
             self.close()
         return self._exit_code
 
@@ -811,7 +812,7 @@ class HilServer:
         if self.ctrl is not None:
             while self._read_control():
                 pass
-        now = time.monotonic()
+        now = self.wall.monotonic()
         if now - self._last_hb >= 1.0:
             self._last_hb = now
             if self.peers:
@@ -836,6 +837,7 @@ class HilServer:
 def make_plant(airframe: str = "paper", backend: str = "c", seed: int = 0):
     """Build the plant for the server, falling back to the Python backend if the C one is not built."""
     from prunefc.airframe import load_airframe
+
     from .plant import Plant
 
     af = load_airframe(airframe)

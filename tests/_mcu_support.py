@@ -21,7 +21,7 @@ def require_mcu_tools() -> None:
 
 
 @functools.lru_cache(maxsize=None)
-def budget(target: str) -> dict:
-    """prunefc.mcu.budget.measure, once per test session and target."""
+def budget(target: str, n_vectors: int = 10_000, trace_ticks: int = 3000) -> dict:
+    """prunefc.mcu.budget.measure, once per test session, target and vector count."""
     from prunefc.mcu.budget import measure
-    return measure(target)
+    return measure(target, n_vectors=n_vectors, trace_ticks=trace_ticks)

@@ -5,7 +5,10 @@ free ports but nobody talks to them), feeds it plant states directly into its
 HIL receive path (so each state runs exactly one control tick, as in
 lockstep), hands GCS messages straight to its message handler, and records
 every message the firmware sends on its GCS links.  Deterministic and fast:
-a catalogue of hundreds of cases runs in seconds.
+a catalogue of hundreds of cases runs in seconds.  The firmware's wall clock
+is a :class:`prunefc.wallclock.ManualClock` that moves only when a test says
+(``bench.wall.advance``): plant time is what the states say, wall time is what
+the test says, and neither depends on how fast this machine runs.
 """
 from __future__ import annotations
 
@@ -15,18 +18,21 @@ import numpy as np
 
 from firmware_py import vehicle as V
 from firmware_py.app import MSG_HIL_STATE_QUATERNION, MSG_PRUNEFC_HIL_STATE, Firmware, FirmwareConfig
+from prunefc.wallclock import ManualClock, WallClock
 from test_firmware_support import core_controller, free_port, m
 
 
 class Bench:
     """Firmware + direct state feed + captured replies."""
 
-    def __init__(self, tmp_path, name: str = "fw", capture: bool = True, remote=None, **cfg) -> None:
+    def __init__(self, tmp_path, name: str = "fw", capture: bool = True, remote=None, wall: WallClock | None = None,
+                 **cfg) -> None:
         self.param_file = str(tmp_path / f"{name}.param")
+        self.wall = ManualClock() if wall is None else wall
         self.fw = Firmware(FirmwareConfig(hil_port=cfg.pop("hil_port", None) or free_port(), gcs_port=0, api_port=0, gcs_remote=remote,
                                           api_remote=remote, param_file=cfg.pop("param_file", self.param_file),
                                           controller=cfg.pop("controller", core_controller()),
-                                          quiet=cfg.pop("quiet", True), **cfg))
+                                          quiet=cfg.pop("quiet", True), **cfg), wall=self.wall)
         self.fw.handler.notice_interval_s = 0.0          # every refusal of a stream says why (no rate limit)
         self.sent: list = []          # what the API link (the one the bench talks on) sent
         self.sent_gcs: list = []      # what the other GCS link sent (broadcasts appear on both)

@@ -41,11 +41,14 @@ class Rig:
         self.gcs = Gcs(self.fw.gcs_links[1].port)
         if gcs_key is not None:
             self.gcs.sign_with(gcs_key)
+        # makes us the API link's peer before the first tick (the link is bound already), so the t = 0
+        # HEARTBEAT comes to us; sent after the start, a descheduled test thread could miss it and wait
+        # for the next one a simulated second later
+        self.gcs.send(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
         if start_plant:
             self.plant.start()
         self.thread.start()
-        self.gcs.send(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))   # makes us the API link's peer
-        assert self.gcs.wait("HEARTBEAT", timeout=10) is not None
+        assert self.gcs.wait("HEARTBEAT", timeout=30) is not None
 
     def wait_steps(self, n: int, timeout: float = 60.0) -> None:
         end = time.monotonic() + timeout
@@ -425,10 +428,13 @@ def test_deform_setpoint_message_and_status_convergence(rig):
 
 def test_arm_refused_while_falling_and_command_int_is_served(tmp_path):
     plant = FakePlant(start=(0.0, 0.0, -3.0), on_ground=False)      # disarmed in the air: it falls
+    # held after 0.4 s of free fall (~3.7 m/s): left running, it touches down at step 801 and rests with
+    # velocity 0, and the Rig alone can take 1000 steps to start (its first HEARTBEAT missing the t = 0 one)
+    plant.hold_at(400)
     r = Rig(tmp_path, plant=plant)
     g, fw = r.gcs, r.fw
     try:
-        r.wait_steps(400)                                           # 0.4 s of free fall: ~4 m/s
+        assert plant.wait_holding(60) and plant.steps == 400
         assert fw.vehicle.vel[2] > 1.0
         since = g.mark()
         ack = g.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -444,6 +450,7 @@ def test_arm_refused_while_falling_and_command_int_is_served(tmp_path):
         ack = g.wait("COMMAND_ACK", lambda a: a.command == 31998, 10, since)
         assert ack is not None and ack.result == m.MAV_RESULT_UNSUPPORTED
     finally:
+        plant.release()
         r.close()
 
 

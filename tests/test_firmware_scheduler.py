@@ -1,8 +1,8 @@
 """Scheduler accounting on a synthetic load, with a scripted execution-time clock.
 
-The scheduler reads execution times from ``firmware_py.scheduler._perf_ns``;
-here that clock is replaced by one the task itself advances by a known
-amount, so every statistic has an exact expected value (numpy's percentile
+The scheduler reads execution times from the wall clock it is given; here
+that is a :class:`prunefc.wallclock.ManualClock` the task itself advances by a
+known amount, so every statistic has an exact expected value (numpy's percentile
 of the same list is the oracle for the median and p99).
 """
 from __future__ import annotations
@@ -12,21 +12,24 @@ import pytest
 
 from firmware_py import scheduler as S
 from firmware_py.clock import HilClock, MonotonicClock
+from prunefc.wallclock import ManualClock
 
 
-class ScriptedClock:
-    def __init__(self) -> None:
-        self.ns = 0
+class ScriptedClock(ManualClock):
+    """A manual wall clock whose nanosecond count a task sets directly (``clk.ns += ...``)."""
 
-    def __call__(self) -> int:
-        return self.ns
+    @property
+    def ns(self) -> int:
+        return self.monotonic_ns()
+
+    @ns.setter
+    def ns(self, value: int) -> None:
+        self.advance_ns(value - self.monotonic_ns())
 
 
 @pytest.fixture
-def clk(monkeypatch):
-    c = ScriptedClock()
-    monkeypatch.setattr(S, "_perf_ns", c)
-    return c
+def clk():
+    return ScriptedClock(start_s=0.0)
 
 
 def test_exec_statistics_misses_and_load_on_a_synthetic_load(clk):
@@ -38,7 +41,7 @@ def test_exec_statistics_misses_and_load_on_a_synthetic_load(clk):
     def work(now_us):
         clk.ns += int(next(it)) * 1000
 
-    sch = S.Scheduler()
+    sch = S.Scheduler(clk)
     task = sch.add("control", 1000, work, window=4096)
     for k in range(1000):
         sch.run_due(k * 1000)
@@ -55,7 +58,7 @@ def test_exec_statistics_misses_and_load_on_a_synthetic_load(clk):
 
 def test_skipped_periods_are_overruns_and_releases_stay_on_the_grid(clk):
     runs = []
-    sch = S.Scheduler()
+    sch = S.Scheduler(clk)
     task = sch.add("t", 1000, lambda now: runs.append(now))
     for now in (0, 1000, 4500, 5000, 6000):
         sch.run_due(now)
@@ -73,7 +76,7 @@ def test_lateness_plus_execution_beyond_the_deadline_is_a_miss(clk):
     def work(now):
         clk.ns += 600_000
 
-    sch = S.Scheduler()
+    sch = S.Scheduler(clk)
     task = sch.add("t", 1000, work)
     sch.run_due(0)          # on time, 600 us
     sch.run_due(1500)       # 500 us late + 600 us = 1100 us > 1000 us
@@ -82,7 +85,7 @@ def test_lateness_plus_execution_beyond_the_deadline_is_a_miss(clk):
 
 def test_priority_order_and_rates_in_simulated_time(clk):
     order = []
-    sch = S.Scheduler()
+    sch = S.Scheduler(clk)
     sch.add("slow", 1_000_000, lambda now: order.append(("hb", now)), priority=4)
     sch.add("fast", 10_000, lambda now: order.append(("tel", now)), priority=5)
     ctrl = sch.add("control", 1000, lambda now: order.append(("ctl", now)), priority=0)
@@ -96,7 +99,7 @@ def test_priority_order_and_rates_in_simulated_time(clk):
 
 
 def test_event_runs_are_accounted_without_a_release_grid(clk):
-    sch = S.Scheduler()
+    sch = S.Scheduler(clk)
     task = sch.add("gcs", 10_000, lambda now: None)
     task.enabled = False
     for k in range(5):

@@ -194,8 +194,10 @@ def test_lockstep_steps_once_per_actuator_message_and_matches_a_direct_plant(ser
         # a stale answer (old time) does not step the plant
         st = c.state()
         c.send(0, *_commands(0))
-        time.sleep(0.2)
-        assert s.plant.time_usec == 300_000 and s.stats.stale_actuators == 1
+        end = time.monotonic() + 30          # a deadline for a machine far slower than any seen
+        while s.stats.stale_actuators == 0 and time.monotonic() < end:
+            time.sleep(0.005)
+        assert s.stats.stale_actuators == 1 and s.plant.time_usec == 300_000
     finally:
         c.close()
 

@@ -94,7 +94,19 @@ def test_footprint_reported(fpu_budget):
 
 
 def test_fixed_point_tick_fits_fpu_less_profile():
-    """The Q-format tick on the Cortex-M3 profile at 1 kHz, with its budget fraction asserted."""
+    """The Q-format tick on the Cortex-M3 profile at 1 kHz, with its budget fraction asserted.
+
+    Bit-exactness here on 2,000 random vectors and a 1,000-tick trace (the emulated F103
+    is the slowest target); the full 10,000 + 3,000 run is the slow test below."""
+    _fixed_point_tick_fits_fpu_less_profile(n_vectors=2000, trace_ticks=1000)
+
+
+@pytest.mark.slow
+def test_fixed_point_tick_fits_fpu_less_profile_full_vector_set():
+    _fixed_point_tick_fits_fpu_less_profile(n_vectors=10_000, trace_ticks=3000)
+
+
+def _fixed_point_tick_fits_fpu_less_profile(n_vectors: int, trace_ticks: int) -> None:
     require_mcu_tools()
     from prunefc.mcu.build import kernel_set
     from prunefc.mcu.workloads import workload
@@ -104,14 +116,14 @@ def test_fixed_point_tick_fits_fpu_less_profile():
         workload("fixed")
     except KeyError:
         pytest.skip("cext fixed-point kernels exist but prunefc.mcu.workloads has no input layout for them yet")
-    r = budget("stm32f103")
+    r = budget("stm32f103", n_vectors, trace_ticks)
     print(f"F103 fixed point: typical {r['cycles_per_tick']} cycles ({100 * r['budget_fraction']:.1f} %), "
           f"worst {r['cycles_per_tick_worst']} ({100 * r['budget_fraction_worst']:.1f} %)")
     assert r["symbol_problems"] == []
     # the tick itself never enters a float routine (qconv's init-time conversion may)
     assert r["called_outside_kernels"] == []
     assert "fp_alu" not in r["instruction_classes"]
-    assert r["bit_exact_random"]["vectors"] >= 10_000 and r["bit_exact_trace"]["vectors"] >= 1_000
+    assert r["bit_exact_random"]["vectors"] >= n_vectors and r["bit_exact_trace"]["vectors"] >= trace_ticks // 3
     assert r["bit_exact_mismatches"] == 0
     # fits at 1 kHz with room for the model's largest unmodelled error on this part
     # (flash wait states, up to +30 %, docs/timing.md): 0.75 x 1.3 < 1

@@ -9,7 +9,6 @@ commands are read from the actuator frames the firmware sends to the plant.
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -42,9 +41,9 @@ class Flight(Bench):
         return texts(self.sent[n:])
 
     def gcs_heartbeat(self, wall_age_s: float = 0.0) -> None:
-        """A GCS HEARTBEAT now; ``wall_age_s`` pretends it came that long ago by the wall clock."""
+        """A GCS HEARTBEAT now, then ``wall_age_s`` of wall time passes (plant time stands still)."""
         self.send(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
-        self.fw.vehicle.gcs_seen_wall = time.monotonic() - wall_age_s
+        self.wall.advance(wall_age_s)
 
 
 H = 2.0
@@ -119,10 +118,18 @@ def test_gcs_failsafe_needs_both_clocks_and_can_be_switched_off(flight):
     f.gcs_heartbeat(wall_age_s=0.0)            # silent in firmware time, not by the wall clock
     f.state(pos=HOVER, n=1500)
     assert not veh.gcs_lost
+    f.gcs_heartbeat(wall_age_s=100.0)          # silent by the wall clock, not in firmware time (plant held)
+    f.state(pos=HOVER, n=400)
+    assert not veh.gcs_lost
+    f.state(pos=HOVER, n=101)                  # now both: fires
+    assert veh.gcs_lost and veh.failsafes == 1
+    f.gcs_heartbeat()
+    f.state(pos=HOVER)
+    assert not veh.gcs_lost
     f.param("FS_GCS_TIMEOUT", 0.0)
-    veh.gcs_seen_wall -= 100.0
+    f.wall.advance(100.0)
     f.state(pos=HOVER, n=1500)
-    assert not veh.gcs_lost and veh.failsafes == 0
+    assert not veh.gcs_lost and veh.failsafes == 1
 
 
 def _attitude(f: Flight, roll_deg: float = 0.0) -> None:

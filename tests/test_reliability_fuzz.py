@@ -150,8 +150,9 @@ def _fuzz(tmp_path, n_frames: int, per_tick: int = 4) -> dict:
 
 
 def test_fuzz_both_links_in_lockstep_exact_counts(tmp_path):
-    f = _fuzz(tmp_path, 100_000)
-    assert f["ticks"] >= 25_000 and f["hil_junk"] >= 100_000
+    # the same accounting as the million-frame run below (-m slow), on fewer frames
+    f = _fuzz(tmp_path, 20_000)
+    assert f["ticks"] >= 5_000 and f["hil_junk"] >= 20_000
 
 
 @pytest.mark.slow

@@ -2,10 +2,10 @@
 harness's own speed (emulated ticks per second of host time, measured in this run)."""
 from __future__ import annotations
 
-import time
+from prunefc.wallclock import SYSTEM, WallClock
 
 
-def bench(quick: bool = False) -> dict[str, float | int | str]:
+def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
     """Cycle budget on the F405 and emulator throughput; empty when the toolchain is absent."""
     from .build import BuildError, ToolchainMissing, cross_build, kernel_set
     from .emulator import Counter, EmulatorMissing, Machine
@@ -20,16 +20,16 @@ def bench(quick: bool = False) -> dict[str, float | int | str]:
     counter = Counter(build)
     words = hover_input()
     n = 500 if quick else 3000
-    t0 = time.perf_counter()
+    t0 = wall.perf_counter()
     for _ in range(n):
         fast.tick(words)
-    t1 = time.perf_counter()
+    t1 = wall.perf_counter()
     m = n // 10
     cycles = 0
     for _ in range(m):
         _, trace, stack = counting.traced_tick(words)
         cycles = counter.profile(trace, stack).cycles
-    t2 = time.perf_counter()
+    t2 = wall.perf_counter()
     return {
         "mcu_f405_cycles_per_tick": cycles,
         "mcu_f405_budget_fraction": cycles / target.budget_cycles,
