@@ -24,10 +24,10 @@ demo: $(STAMP)
 # one pytest worker per core (pytest-xdist); every test picks free ports and waits on conditions, so
 # they run side by side
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto
+	$(PY) -m pytest -q -n auto --dist worksteal
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -n auto -m ''
+	$(PY) -m pytest -q -n auto --dist worksteal -m ''
 
 bench: $(STAMP)
 	$(VENV)/bin/prunefc bench
