@@ -24,7 +24,7 @@ extensions = [
         extra_compile_args=C_FLAGS,
         define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
     )
-    for path in sorted(glob("cext/*.pyx") + glob("sim_bridge/*.pyx") + glob("firmware_py/*.pyx"))
+    for path in sorted(glob("cext/*.pyx") + glob("sim_bridge/*.pyx"))
     # PRUNEFC_BUILD_ONLY=cext builds only matching modules (developers rebuilding one part)
     if os.environ.get("PRUNEFC_BUILD_ONLY", "") in path
 ]

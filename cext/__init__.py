@@ -6,10 +6,23 @@ Table 3 preset.  The float64 oracle is :mod:`cext.reference` (tests only).
 See docs/kernels.md.
 """
 from cext._kernels import (  # noqa: F401
-    CHANNELS, CHANNEL_FIELDS, MODEL_FIELDS, PARAM_NAMES, PARAM_INDEX,
-    FLAG_SAT_YAW, FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_ALLOC_REFUSE, FLAG_TILT_LIMIT,
-    FLAG_DISARMED, FLAG_SATURATED, MODE_POSITION, MODE_ATTITUDE,
-    AdrcController, Tick, paper_params,
+    CHANNEL_FIELDS,
+    CHANNELS,
+    FLAG_ALLOC_REFUSE,
+    FLAG_DISARMED,
+    FLAG_SAT_RP,
+    FLAG_SAT_THRUST,
+    FLAG_SAT_YAW,
+    FLAG_SATURATED,
+    FLAG_TILT_LIMIT,
+    MODE_ATTITUDE,
+    MODE_POSITION,
+    MODEL_FIELDS,
+    PARAM_INDEX,
+    PARAM_NAMES,
+    AdrcController,
+    Tick,
+    paper_params,
 )
 
 __all__ = [

@@ -5,9 +5,22 @@ Callers that pick the build by module (firmware_py._adrc) import this; the class
 still be switched at run time through its ``kernels`` property.
 """
 from cext._kernels import (  # noqa: F401
-    CHANNELS, CHANNEL_FIELDS, MODEL_FIELDS, PARAM_NAMES, PARAM_INDEX, paper_params,
-    FLAG_SAT_YAW, FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_ALLOC_REFUSE, FLAG_TILT_LIMIT,
-    FLAG_DISARMED, FLAG_SATURATED, MODE_POSITION, MODE_ATTITUDE, AdrcController,
+    CHANNEL_FIELDS,
+    CHANNELS,
+    FLAG_ALLOC_REFUSE,
+    FLAG_DISARMED,
+    FLAG_SAT_RP,
+    FLAG_SAT_THRUST,
+    FLAG_SAT_YAW,
+    FLAG_SATURATED,
+    FLAG_TILT_LIMIT,
+    MODE_ATTITUDE,
+    MODE_POSITION,
+    MODEL_FIELDS,
+    PARAM_INDEX,
+    PARAM_NAMES,
+    AdrcController,
+    paper_params,
 )
 
 

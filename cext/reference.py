@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from prunefc import geometry
+from prunefc.attitude import euler_from_quaternion
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 CHANNEL_FIELDS = ("td_r", "td_h", "delta", "beta01", "beta02", "beta03", "b",
@@ -96,12 +97,8 @@ def nlsef_compensate(u0: float, z3: float, b: float) -> float:
 
 # ------------------------------------------------------------------ attitude, eq. 30, W
 def euler_from_quat(q) -> np.ndarray:
-    """ZYX Euler angles [roll, pitch, yaw] of a unit quaternion [w, x, y, z] (body to NED)."""
-    w, x, y, z = (float(v) for v in q)
-    s = max(-1.0, min(1.0, 2.0 * (w * y - x * z)))
-    return np.array([math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-                     math.asin(s),
-                     math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))])
+    """ZYX Euler angles [roll, pitch, yaw] of a unit quaternion [w, x, y, z] (body to NED), as an array."""
+    return np.array(euler_from_quaternion(q))
 
 
 def body_z_from_quat(q) -> np.ndarray:

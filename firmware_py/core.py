@@ -25,13 +25,14 @@ from typing import Mapping
 import numpy as np
 
 from prunefc.airframe import Airframe
+from prunefc.attitude import euler_from_quaternion
 from prunefc.geometry import MIN_SINGULAR_VALUE, min_singular_value, wrench_map_for
 
 from . import params as P
 from ._adrc import controller_class, param_vector
 from .alloc import Allocator
 from .lqr import HoverLQR
-from .pid import CascadedPID, euler_from_quat
+from .pid import CascadedPID
 
 F32 = np.float32
 
@@ -355,7 +356,7 @@ class FlightCore:
         if self._reset_on_next_tick:
             self._baseline.reset()
             self._reset_on_next_tick = False
-        euler = euler_from_quat(quat)
+        euler = euler_from_quaternion(quat)
         att_sp = tuple(self._sp) if self._mode == MODE_ATTITUDE else None
         wrench = self._baseline.update(pos_ned, vel_ned, euler, omega_body, self._sp[:3], float(self._sp[3]),
                                        self._last_flags, attitude_sp=att_sp)

@@ -16,6 +16,11 @@ from typing import Any
 
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner
+from prunefc.signing import (  # noqa: F401 (re-exported)
+    harden_signature_check,
+    load_signing_key,
+    signing_timestamp_now,
+)
 from prunefc.wallclock import SYSTEM, WallClock
 
 from .atomicfile import atomic_write
@@ -81,15 +86,6 @@ def parse_into(parser: Any, data: bytes, counters: LinkCounters, out: list) -> N
             out.append(m)
 
 
-#: MAVLink 2 signing timestamps count 10 us since 2015-01-01T00:00:00Z
-_SIGNING_EPOCH_S = 1420070400
-
-
-def signing_timestamp_now(wall: WallClock = SYSTEM) -> int:
-    """The signing timestamp of the wall clock now (monotonic across restarts as long as the clock is)."""
-    return int((wall.time() - _SIGNING_EPOCH_S) * 1e5)
-
-
 #: how far ahead of the timestamps in use a reservation on disk reaches (10 us units: one minute)
 SIGNING_RESERVE = 60 * 100_000
 
@@ -153,56 +149,6 @@ class SigningTimestampStore:
             self.writes += 1
         except OSError as exc:
             self.error = f"signing timestamp not saved: {exc.strerror or exc}"
-
-
-def harden_signature_check(mav: Any) -> None:
-    """Make a pymavlink parser record a stream's timestamp only for correctly signed frames.
-
-    pymavlink's ``check_signature`` stores the timestamp of a (link id, system,
-    component) stream *before* it compares the signature, so a frame with a
-    forged signature, a spoofed stream id and a huge timestamp would make every
-    later genuine frame of that stream look like a replay: anyone on the
-    network could lock the ground station out.  Restoring the stream's entry
-    whenever the check fails closes that (and bounds the table to streams that
-    hold the key).
-    """
-    original = mav.check_signature
-
-    def checked(msgbuf, src_system, src_component):
-        streams = mav.signing.stream_timestamps
-        key = (msgbuf[-13], src_system, src_component)
-        had = key in streams
-        old = streams.get(key)
-        ok = original(msgbuf, src_system, src_component)
-        if not ok:
-            if had:
-                streams[key] = old
-            else:
-                streams.pop(key, None)
-        return ok
-
-    mav.check_signature = checked
-
-
-def load_signing_key(path: str) -> bytes:
-    """A 32-byte signing key from a file: 64 hex digits, or else the SHA-256 of its text (a passphrase).
-
-    The key itself is never printed or logged by the firmware.
-    """
-    import hashlib
-
-    raw = open(path, "rb").read()
-    text = raw.strip()
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text.decode("ascii"))
-    except (ValueError, UnicodeDecodeError):
-        pass
-    if len(raw) == 32:
-        return raw
-    if not text:
-        raise ValueError(f"signing key file {path} is empty")
-    return hashlib.sha256(text).digest()
 
 
 def _parse_hostport(text: str, default_port: int) -> tuple[str, int]:

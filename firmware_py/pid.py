@@ -26,16 +26,6 @@ def wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def euler_from_quat(q) -> tuple[float, float, float]:
-    """ZYX Euler angles (roll, pitch, yaw) from a quaternion [w, x, y, z] body -> NED."""
-    w, x, y, z = (float(v) for v in q)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = max(-1.0, min(1.0, 2.0 * (w * y - z * x)))
-    pitch = math.asin(s)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
 def thrust_and_attitude(acc_ned, yaw: float, mass: float, g: float, tilt_max: float,
                         min_up_acc: float = 0.5) -> tuple[float, float, float]:
     """Eq. 30 in NED: desired acceleration -> (thrust N, roll_d, pitch_d).

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from prunefc.attitude import quaternion_from_euler
+from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
 from prunefc.dialect import mavlink
 from prunefc.geometry import min_singular_value, wrench_map_for
 
@@ -173,7 +173,7 @@ class Telemetry:
             return []
         a = self._att
         a.time_boot_ms = _ms(now_us)
-        a.roll, a.pitch, a.yaw = V.quat_to_euler(*s.quat_list())
+        a.roll, a.pitch, a.yaw = euler_from_quaternion(s.quat_list())
         a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in s.omega)
         return [a]
 

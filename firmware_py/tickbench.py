@@ -7,7 +7,7 @@ the firmware's work alone: scanning the state frames, the control task
 (measurement -> ``FlightCore.tick`` -> actuator frames), the socket write, the
 telemetry and heartbeat tasks, and the scheduler's accounting -- without the
 plant, the loopback TCP and the other process's scheduling that the
-two-process lockstep figure (``prunefc.link_bench``) includes.
+two-process lockstep figure (``lab.link_bench``) includes.
 
 Keys: ``fw_tick_us`` (wall time per tick, all of the above),
 ``fw_control_task_p50_us`` / ``_p99_us`` / ``_max_us`` (the scheduler's own

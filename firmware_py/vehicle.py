@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 from firmware_py.params import Param
+from prunefc.attitude import euler_from_quaternion
 from prunefc.wallclock import SYSTEM, WallClock
 
 # MAV_RESULT values (common.xml)
@@ -76,15 +77,6 @@ FIRMWARE_PARAMS: dict[str, Param] = {p.name: p for p in (
 _GROUND_SPEED = 0.3      # m/s: slower than this near home counts as on the ground
 _LAND_BELOW = 0.3        # m: the landing ramp ends this far below home
 _WIRE_TOL = 1e-6         # m or rad: float32 rounding of a range limit on the wire is not "out of range"
-
-
-def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion rotating body to NED."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = 2.0 * (w * y - z * x)
-    pitch = math.asin(max(-1.0, min(1.0, s)))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 def _finite(*vals: float) -> bool:
@@ -191,7 +183,7 @@ class Vehicle:
     @property
     def yaw(self) -> float:
         """Measured yaw (rad), from the last finite quaternion."""
-        return quat_to_euler(*self._quat)[2]
+        return euler_from_quaternion(self._quat)[2]
 
     # --- failsafes (issue 7; docs/mavlink.md "Failsafes") --------------------------------------------
     def gcs_heartbeat(self, now_us: int, wall_s: float) -> None:
@@ -431,7 +423,7 @@ class Vehicle:
             return Outcome(DENIED, f"attitude target rejected: quaternion norm {n:.3f} is not 1")
         if not (0.0 <= thrust <= 1.0):
             return Outcome(DENIED, f"attitude target rejected: thrust {thrust:g} outside [0, 1]")
-        roll, pitch, yaw = quat_to_euler(w / n, x / n, y / n, z / n)
+        roll, pitch, yaw = euler_from_quaternion((w / n, x / n, y / n, z / n))
         if abs(roll) > tilt_max or abs(pitch) > tilt_max:
             return Outcome(DENIED, f"attitude target rejected: tilt beyond FC_TILT_MAX={math.degrees(tilt_max):.0f} deg")
         thrust_n = thrust * self.max_thrust()

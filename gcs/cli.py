@@ -223,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     key = None
     if args.signing_key:
-        from firmware_py.links import load_signing_key
+        from prunefc.signing import load_signing_key
         try:
             key = load_signing_key(args.signing_key)
         except (OSError, ValueError) as exc:

@@ -167,7 +167,7 @@ class StatusTextAssembler:
 class Vehicle:
     """A MAVLink connection to one prunefc firmware, with blocking, acknowledged commands.
 
-    ``signing_key`` (32 bytes, see ``firmware_py.links.load_signing_key``) signs
+    ``signing_key`` (32 bytes, see ``prunefc.signing.load_signing_key``) signs
     everything sent with MAVLink 2 signing and accepts only frames signed with
     the same key, as the firmware does with ``--signing-key``.
     """
@@ -186,7 +186,7 @@ class Vehicle:
         self.conn.mav.robust_parsing = True
         self.signed = signing_key is not None
         if self.signed:
-            from firmware_py.links import harden_signature_check, signing_timestamp_now
+            from prunefc.signing import harden_signature_check, signing_timestamp_now
             self._signing_now = lambda: signing_timestamp_now(wall)
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=lambda *_: False,
                                     initial_timestamp=signing_timestamp_now(wall), link_id=signing_link_id)

@@ -7,10 +7,11 @@ firmware carries and the truth the plant simulates start from one source.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 AIRFRAME_DIR = Path(__file__).with_name("airframes")
 

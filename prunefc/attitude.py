@@ -1,8 +1,9 @@
-"""Euler angles to the project's attitude quaternion, shared by the firmware and the ground station.
+"""The attitude conventions, one definition each: ZYX Euler angles <-> the unit quaternion.
 
-One definition, so the attitude the firmware reports (ATTITUDE_TARGET) and the one a
-ground station commands (SET_ATTITUDE_TARGET) follow the same convention
-(docs/architecture.md: ZYX Euler, unit quaternion ``[w, x, y, z]`` rotating body to NED).
+Used by the plant, the firmware (vehicle logic, baselines, telemetry), the float64
+reference of the kernels and the ground station, so the attitude one part reports
+is the one another commands (docs/architecture.md: ZYX Euler, unit quaternion
+``[w, x, y, z]`` rotating body to NED).
 """
 from __future__ import annotations
 
@@ -16,3 +17,16 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
+def euler_from_quaternion(q) -> tuple[float, float, float]:
+    """ZYX Euler angles ``(roll, pitch, yaw)`` (rad) of a unit quaternion ``[w, x, y, z]`` body->NED.
+
+    The pitch argument is clamped to [-1, 1] so a quaternion a rounding away from unit
+    length at +-90 deg gives +-pi/2, not a domain error.
+    """
+    w, x, y, z = (float(v) for v in q)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw

@@ -1,6 +1,6 @@
 """What crosses the HIL link, as pure functions shared by the links and the in-process loop.
 
-The in-process closed loop (``prunefc.loop``) passes the plant state and the
+The in-process closed loop (``lab.loop``) passes the plant state and the
 actuator commands through these same functions, so that it sees exactly the
 float32 rounding the MAVLink path sees and the two give the same trajectory.
 """

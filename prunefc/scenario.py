@@ -9,10 +9,11 @@ validates them; running them is the runner's job, in process or through MAVLink.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 

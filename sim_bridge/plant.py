@@ -21,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from prunefc import attitude as _attitude
 from prunefc.airframe import Airframe
 from prunefc.geometry import REACTION_SIGN, SPIN_SIGN, rotor_positions
 from prunefc.massprops import body_inertia, mass_properties
@@ -54,21 +55,13 @@ def quaternion_rate(q, omega) -> np.ndarray:
 
 
 def euler_from_quaternion(q) -> np.ndarray:
-    """ZYX Euler angles ``(roll, pitch, yaw)`` of a unit quaternion ``[w, x, y, z]``."""
-    w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
+    """ZYX Euler angles ``(roll, pitch, yaw)`` of a unit quaternion ``[w, x, y, z]`` (prunefc.attitude)."""
+    return np.array(_attitude.euler_from_quaternion(q))
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` of ZYX Euler angles (eq. 1's ``E_R_B``)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    """Unit quaternion ``[w, x, y, z]`` of ZYX Euler angles (eq. 1's ``E_R_B``; prunefc.attitude)."""
+    return np.array(_attitude.quaternion_from_euler(roll, pitch, yaw))
 
 
 # --------------------------------------------------------------------------- actuators

@@ -30,12 +30,12 @@ issue each command while the plant waits (see docs/gcs.md, hold-at-event).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+import tomllib
 
 
 def usec(t_s: float) -> int:

@@ -1,0 +1,84 @@
+"""``prunefc bench``: the host speed figures of every part, with the machine described.
+
+Each part owns its measurements in a module exposing
+``bench(quick: bool) -> dict[str, float | int | str]``; this command runs them in
+one process, one after the other, and merges the keys.  Figures are ratios or
+rates measured in the same run, never compared with a stored wall-clock number.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import sys
+from typing import Any
+
+#: modules that contribute figures, in the order they run
+PROVIDERS = [
+    "sim_bridge.bench",       # plant_steps_per_s, plant_reference_steps_per_s
+    "lab.kernel_bench",       # control_tick_us, reference_tick_us
+    "lab.loop_bench",         # inprocess_ticks_per_s
+    "firmware_py.tickbench",  # fw_tick_us, fw_control_task_p50/p99/max_us (the firmware process's own work)
+    "lab.link_bench",         # lockstep_ticks_per_s, pingpong_per_s, realtime jitter
+    "lab.mcu.bench",          # mcu_f405_cycles_per_tick, emulated/counted ticks per second
+]
+
+
+def machine() -> dict[str, Any]:
+    """What the figures were measured on."""
+    info: dict[str, Any] = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+    }
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    info["cpu_model"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import numpy
+    info["numpy"] = numpy.__version__
+    return info
+
+
+def run(quick: bool = False, only: list[str] | None = None) -> dict[str, Any]:
+    """Run every available provider and merge their figures."""
+    result: dict[str, Any] = {"machine": machine()}
+    skipped = {}
+    for name in PROVIDERS:
+        if only and not any(o in name for o in only):
+            continue
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            skipped[name] = f"not available: {exc.name}"
+            continue
+        print(f"bench: {name} ...", file=sys.stderr, flush=True)
+        result.update(module.bench(quick=quick))
+    if skipped:
+        result["skipped"] = skipped
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry: ``prunefc bench [--json] [--quick] [--only NAME]``."""
+    ap = argparse.ArgumentParser(prog="prunefc bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--quick", action="store_true", help="shorter runs (noisier figures)")
+    ap.add_argument("--only", action="append", help="run only providers whose module name contains this")
+    args = ap.parse_args(argv)
+    result = run(quick=args.quick, only=args.only)
+    if args.json:
+        print(json.dumps(result, indent=2, sort_keys=True))
+    else:
+        for key, value in sorted(result.items()):
+            if isinstance(value, dict):
+                continue
+            print(f"{key:32s} {value:.6g}" if isinstance(value, float) else f"{key:32s} {value}")
+    return 0

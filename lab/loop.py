@@ -1,0 +1,234 @@
+"""The in-process closed loop: FlightCore and Plant in one process, no sockets.
+
+One tick is exactly what the MAVLink lockstep path does (docs/architecture.md):
+
+    plant state at t_k -> hilcodec.measurement_from_plant -> core.tick
+    -> hilcodec.encode_rotor_controls / decode_rotor_controls, arm_commands
+    -> plant.step -> t_k+1
+
+so the firmware sees the same float32 numbers and the plant the same
+commands as over the HIL link; the MAVLink issue checks the trajectories agree.
+
+Scheduled events (setpoints, deform commands, arm/disarm, wind, contact,
+parameters) are applied before the tick at their time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from prunefc import hilcodec
+
+EVENT_KINDS = ("arm", "disarm", "position", "attitude", "deform", "wind", "contact", "param")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One scheduled action at time ``t`` (s).
+
+    ``kind`` and ``args``:
+    ``arm`` / ``disarm`` (); ``position`` (x, y, z, yaw) NED; ``attitude``
+    (roll, pitch, yaw, thrust_n); ``deform`` (arm_index_or_None, length_m,
+    fold_rad); ``wind`` (steady_ned(3), w20); ``contact`` (t_end, force_body(3),
+    point_body(3)) starting at ``t``; ``param`` (name, value).
+    """
+
+    t: float
+    kind: str
+    args: tuple = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in EVENT_KINDS:
+            raise ValueError(f"unknown event kind {self.kind!r} (known: {', '.join(EVENT_KINDS)})")
+
+
+@dataclass
+class Trajectory:
+    """Recorded run, one row per tick (state at t_k and the commands computed from it)."""
+
+    time: np.ndarray            # s
+    position: np.ndarray        # (N, 3) NED m
+    velocity: np.ndarray        # (N, 3) NED m/s
+    euler: np.ndarray           # (N, 3) roll, pitch, yaw rad
+    rotor_speed: np.ndarray     # (N, 4) actual rad/s
+    rotor_cmd: np.ndarray       # (N, 4) commanded rad/s (as decoded by the plant)
+    arm_lengths: np.ndarray     # (N, 4) measured m
+    fold_angles: np.ndarray     # (N, 4) measured rad
+    arm_length_cmd: np.ndarray  # (N, 4)
+    fold_cmd: np.ndarray        # (N, 4)
+    eso_z3: np.ndarray          # (N, 6) ESO disturbance estimates x, y, z, roll, pitch, yaw
+    dist_force: np.ndarray      # (N, 3) true external force NED N
+    dist_moment: np.ndarray     # (N, 3) true external moment body N m
+    setpoint: np.ndarray        # (N, 4) active setpoint ([x, y, z, yaw] or [roll, pitch, yaw, T])
+    att_ref: np.ndarray         # (N, 3) attitude reference the inner loop was given (roll, pitch, yaw)
+    mode: np.ndarray            # (N,) 0 position, 1 attitude
+    flags: np.ndarray           # (N,) FlightCore output flags
+    events: list = field(default_factory=list)     # (t, kind, args, result) as applied
+    controller: str = "adrc"
+    kernels: str = "float32"
+
+    def final_position_error(self, target: Sequence[float]) -> float:
+        """Euclidean distance of the last recorded position from ``target`` (m)."""
+        return float(np.linalg.norm(self.position[-1] - np.asarray(target, float)))
+
+    def max_deviation(self, target: Sequence[float], t_from: float) -> float:
+        """Largest distance from ``target`` at or after ``t_from`` (m)."""
+        m = self.time >= t_from - 1e-9
+        return float(np.max(np.linalg.norm(self.position[m] - np.asarray(target, float), axis=1)))
+
+    def max_tilt_deg(self, t_from: float = 0.0) -> float:
+        """Largest |roll| or |pitch| at or after ``t_from`` (deg)."""
+        m = self.time >= t_from - 1e-9
+        return float(np.degrees(np.max(np.abs(self.euler[m, :2]))))
+
+
+def _normalise_schedule(schedule: Iterable[Any] | None) -> list[Event]:
+    events = []
+    for e in schedule or ():
+        if isinstance(e, Event):
+            events.append(e)
+        elif isinstance(e, dict):
+            events.append(Event(float(e["t"]), str(e["kind"]), tuple(e.get("args", ()))))
+        else:
+            t, kind, *args = e
+            if len(args) == 1 and isinstance(args[0], (tuple, list)):
+                args = tuple(args[0])
+            events.append(Event(float(t), str(kind), tuple(args)))
+    events.sort(key=lambda ev: ev.t)    # stable: same-time events keep their order
+    return events
+
+
+def apply_event(core, plant, ev: Event):
+    """Apply one event to the core (commands) or the plant (world); returns the core's answer."""
+    k, a = ev.kind, ev.args
+    if k == "arm":
+        core.arm()
+        return True
+    if k == "disarm":
+        core.disarm()
+        return True
+    if k == "position":
+        return core.set_position_target(*a)
+    if k == "attitude":
+        return core.set_attitude_target(*a)
+    if k == "deform":
+        return core.set_deform(*a)
+    if k == "param":
+        return core.set_param(*a)
+    if k == "wind":
+        steady, w20 = a
+        plant.set_wind(steady_ned=steady, w20=w20)
+        return True
+    if k == "contact":
+        t_end, force, point = a
+        plant.add_contact(ev.t, t_end, force, point)
+        return True
+    raise ValueError(k)
+
+
+def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "float32",
+        schedule: Iterable[Any] | None = None, wind: tuple | None = None, contacts: Iterable[tuple] = (),
+        seed: int = 0, record: bool = True, params=None, initial_position: Sequence[float] = (0.0, 0.0, 0.0),
+        on_ground: bool = True, plant_backend: str = "c", core=None, plant=None,
+        armed: bool = True) -> Trajectory | None:
+    """Fly ``duration_s`` seconds in process and return the recorded :class:`Trajectory`.
+
+    ``wind = (steady_ned, w20)`` and ``contacts = [(t_start, t_end, force_body,
+    point_body), ...]`` are set on the plant before the start; ``schedule`` is
+    a list of :class:`Event` (or ``(t, kind, *args)`` tuples, or dicts).  The
+    vehicle starts at ``initial_position`` (on the ground, or hovering with
+    ``on_ground=False``), armed, holding that position as its target unless
+    the schedule says otherwise.  ``plant_backend="c"`` falls back to the
+    Python reference backend when the C one is not built.
+    """
+    from firmware_py.core import FlightCore
+    from sim_bridge.plant import Plant
+
+    if plant is None:
+        try:
+            plant = Plant(airframe, dt=0.001, seed=seed, backend=plant_backend)
+        except ImportError:
+            plant = Plant(airframe, dt=0.001, seed=seed, backend="python")
+    if wind is not None:
+        plant.set_wind(steady_ned=wind[0], w20=wind[1])
+    plant.reset(position_ned=tuple(initial_position), on_ground=on_ground)
+    for c in contacts:
+        plant.add_contact(*c)
+    if core is None:
+        core = FlightCore(airframe, controller=controller, kernels=kernels, params=params)
+    p0 = plant.position_ned
+    core.set_position_target(float(p0[0]), float(p0[1]), float(p0[2]), float(plant.euler[2]))
+    if armed:
+        core.arm()
+    events = _normalise_schedule(schedule)
+    n = int(round(duration_s / plant.dt))
+    speed_max = airframe.speed_max
+    rec = _Recorder(n) if record else None
+    applied = []
+    ei = 0
+    for k in range(n):
+        t_usec = plant.time_usec
+        while ei < len(events) and round(events[ei].t * 1e6) <= t_usec:
+            ev = events[ei]
+            applied.append((ev.t, ev.kind, ev.args, apply_event(core, plant, ev)))
+            ei += 1
+        meas = hilcodec.measurement_from_plant(plant.position_ned, plant.velocity_ned, plant.quaternion,
+                                               plant.omega_body, plant.arm_lengths, plant.fold_angles)
+        out = core.tick(t_usec, *meas)
+        controls = hilcodec.encode_rotor_controls(out.rotor_speed_cmd, speed_max)
+        rotor_cmd = hilcodec.decode_rotor_controls(controls, speed_max)
+        lengths_cmd, folds_cmd = hilcodec.arm_commands(out.arm_length_cmd, out.fold_cmd)
+        if rec is not None:
+            rec.record(k, plant, meas, core, out, rotor_cmd)
+        plant.step(rotor_cmd, lengths_cmd, folds_cmd)
+    if rec is None:
+        return None
+    traj = rec.finish(core)
+    traj.events = applied
+    return traj
+
+
+class _Recorder:
+    """Preallocated arrays for one run."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        z = lambda *s: np.zeros((n,) + s)  # noqa: E731
+        self.time = np.zeros(n)
+        self.position, self.velocity, self.euler = z(3), z(3), z(3)
+        self.rotor_speed, self.rotor_cmd = z(4), z(4)
+        self.arm_lengths, self.fold_angles, self.arm_length_cmd, self.fold_cmd = z(4), z(4), z(4), z(4)
+        self.eso_z3 = z(6)
+        self.dist_force, self.dist_moment = z(3), z(3)
+        self.setpoint = z(4)
+        self.att_ref = z(3)
+        self.mode = np.zeros(n, dtype=np.int8)
+        self.flags = np.zeros(n, dtype=np.int32)
+
+    def record(self, k, plant, meas, core, out, rotor_cmd) -> None:
+        self.time[k] = plant.time_usec * 1e-6
+        self.position[k] = plant.position_ned
+        self.velocity[k] = plant.velocity_ned
+        self.euler[k] = plant.euler
+        self.rotor_speed[k] = plant.rotor_speeds
+        self.rotor_cmd[k] = rotor_cmd
+        self.arm_lengths[k] = meas[4]
+        self.fold_angles[k] = meas[5]
+        self.arm_length_cmd[k] = out.arm_length_cmd
+        self.fold_cmd[k] = out.fold_cmd
+        self.eso_z3[k] = core.eso_state()[2]
+        f, m = plant.disturbance()
+        self.dist_force[k] = f
+        self.dist_moment[k] = m
+        self.setpoint[k] = core.setpoint
+        self.att_ref[k] = out.att_ref
+        self.mode[k] = core.mode
+        self.flags[k] = out.flags
+
+    def finish(self, core) -> Trajectory:
+        return Trajectory(self.time, self.position, self.velocity, self.euler, self.rotor_speed, self.rotor_cmd,
+                          self.arm_lengths, self.fold_angles, self.arm_length_cmd, self.fold_cmd, self.eso_z3,
+                          self.dist_force, self.dist_moment, self.setpoint, self.att_ref, self.mode, self.flags,
+                          controller=core.controller, kernels=core.kernels)

@@ -1,0 +1,64 @@
+"""Speed figures of the flight core for ``prunefc bench``: the in-process closed loop rate.
+
+``inprocess_ticks_per_s`` is closed-loop ticks (FlightCore.tick + the HIL codec
++ one plant step) per wall-clock second, hovering with the ADRC float32 kernels
+and the C plant; the issue asks for at least 20,000 (20x real time at 1 kHz).
+``core_tick_us`` is FlightCore.tick alone (median of batches), for attribution.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from prunefc.wallclock import SYSTEM, WallClock
+
+
+def _closed_loop_rate(seconds: float, controller: str = "adrc", wall: WallClock = SYSTEM) -> float:
+    from lab import loop
+    from prunefc.airframe import load_airframe
+
+    af = load_airframe("paper")
+    loop.run(af, 0.2, controller=controller, initial_position=(0, 0, -3), on_ground=False, record=False)  # warm-up
+    t0 = wall.perf_counter()
+    loop.run(af, seconds, controller=controller, initial_position=(0, 0, -3), on_ground=False, record=False)
+    return seconds * 1000.0 / (wall.perf_counter() - t0)
+
+
+def _core_tick_us(n: int, controller: str = "adrc", wall: WallClock = SYSTEM) -> float:
+    from firmware_py.core import FlightCore
+    from prunefc.airframe import load_airframe
+
+    af = load_airframe("paper")
+    core = FlightCore(af, controller=controller)
+    core.set_position_target(0.0, 0.0, -3.0, 0.0)
+    core.arm()
+    f = np.float32
+    pos = np.array([0, 0, -3], f)
+    vel = np.zeros(3, f)
+    quat = np.array([1, 0, 0, 0], f)
+    om = np.zeros(3, f)
+    lens = np.full(4, 0.2, f)
+    folds = np.zeros(4, f)
+    batches = []
+    for _ in range(7):
+        t0 = wall.perf_counter()
+        for k in range(n):
+            core.tick(k * 1000, pos, vel, quat, om, lens, folds)
+        batches.append((wall.perf_counter() - t0) / n * 1e6)
+    return float(np.median(batches))
+
+
+def bench(quick: bool = False) -> dict[str, float]:
+    """In-process closed-loop rate and FlightCore tick cost (ADRC float32; PID/LQR for comparison)."""
+    seconds = 2.0 if quick else 10.0
+    result = {
+        "inprocess_ticks_per_s": _closed_loop_rate(seconds),
+        "core_tick_us": _core_tick_us(2000 if quick else 10000),
+    }
+    for c in ("pid", "lqr"):
+        result[f"inprocess_ticks_per_s_{c}"] = _closed_loop_rate(seconds / 2, controller=c)
+    return result
+
+
+if __name__ == "__main__":
+    import json
+    print(json.dumps(bench(quick=True), indent=2))

@@ -1,0 +1,373 @@
+"""Run a :class:`~prunefc.scenario.Scenario` and score it.
+
+Two transports give the same :class:`RunResult`:
+
+- ``inprocess``: :func:`lab.loop.run` (FlightCore + Plant in one process,
+  through :mod:`prunefc.hilcodec`, no sockets);
+- ``mavlink``: the real firmware and sim processes in lockstep, the gcs
+  library issuing the scenario's setpoints and deform commands over MAVLink
+  (:mod:`lab.runner_mavlink`, when the processes and the sim's
+  hold-at-event mechanism are available).
+
+Either way the metrics are computed here, from the recorded trajectory
+(telemetry plus the plant's ground truth), by the pure functions of
+:mod:`lab.metrics`.  How each metric is defined for a scenario is written
+next to its computation below and in docs/results.md.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from prunefc.airframe import Airframe, load_airframe
+from prunefc.scenario import Scenario, load_scenario
+from prunefc.wallclock import SYSTEM, WallClock
+
+from . import metrics as M
+
+CONTROLLERS = ("adrc", "pid", "lqr")
+KERNELS = ("float32", "fixed")
+TRANSPORTS = ("inprocess", "mavlink")
+
+#: tolerance of the pruning-force recovery: pitch back within this of its reference (issue 6)
+PITCH_RECOVERY_TOL_DEG = 0.5
+#: settling band, fraction of the step size (the usual 2 % criterion)
+SETTLING_BAND = 0.02
+#: smallest std of the true z disturbance (m/s^2) for which an ESO correlation is meaningful
+ESO_MIN_STD = 0.01
+#: length of the quiet window before an event whose mean attitude is the "undisturbed" attitude
+PRE_EVENT_WINDOW_S = 1.0
+
+
+class TransportUnavailable(RuntimeError):
+    """The MAVLink lockstep transport cannot run here (a process or mechanism it needs is missing)."""
+
+
+@dataclass
+class RunResult:
+    """One scenario run: identification, run statistics, metrics and the recorded trajectory."""
+
+    scenario: str
+    controller: str
+    kernels: str
+    transport: str
+    sim_time_s: float
+    wall_time_s: float
+    ticks: int
+    deadline_misses: int
+    metrics: dict[str, float | None]
+    trajectory: Any = field(default=None, repr=False)     # lab.loop.Trajectory
+    quick: bool = False
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self, extra: bool = False) -> dict[str, Any]:
+        """The JSON record of ``prunefc scenario --json``: exactly the issue's keys (non-finite numbers
+        become null); ``extra`` adds ``quick`` and ``notes`` (reproduce's results.json)."""
+        doc = {
+            "scenario": self.scenario, "controller": self.controller, "kernels": self.kernels,
+            "transport": self.transport, "sim_time_s": round(self.sim_time_s, 6),
+            "wall_time_s": round(self.wall_time_s, 4), "ticks": int(self.ticks),
+            "deadline_misses": int(self.deadline_misses),
+            "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
+        }
+        if extra:
+            doc.update(quick=self.quick, notes=list(self.notes))
+        return doc
+
+
+def _finite_or_none(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+# ---------------------------------------------------------------- scenario -> loop schedule
+def hover_thrust(af: Airframe, roll: float, pitch: float) -> float:
+    """Collective thrust (N) that holds altitude at a tilt: m g / (cos roll cos pitch)."""
+    return af.total_mass * af.g / (math.cos(roll) * math.cos(pitch))
+
+
+def loop_schedule(scn: Scenario, af: Airframe) -> list[tuple]:
+    """The scenario's events as :mod:`lab.loop` schedule entries ``(t, kind, args)``.
+
+    Attitude events with ``thrust_n = 0`` get the tilt-compensated hover thrust.
+    Deform events name 1-based arms and may leave length or fold unchanged
+    (None): the runner tracks the commanded arm state through the schedule to
+    fill the unchanged value in, and sends one command per arm (all four at
+    once as ``None``, the FlightCore's "every arm" form, so the guard checks
+    the symmetric path and not a lopsided intermediate).
+    """
+    lengths = [af.arm_length_nominal] * 4
+    folds = [0.0] * 4
+    out: list[tuple] = []
+    for e in scn.events:
+        if e.kind == "position":
+            out.append((e.t, "position", (*e.position_ned, e.yaw)))
+        elif e.kind == "attitude":
+            thrust = e.thrust_n if e.thrust_n > 0.0 else hover_thrust(af, e.roll, e.pitch)
+            out.append((e.t, "attitude", (e.roll, e.pitch, e.yaw, thrust)))
+        else:
+            idx = [a - 1 for a in e.arms]
+            for i in idx:
+                if e.length is not None:
+                    lengths[i] = e.length
+                if e.fold is not None:
+                    folds[i] = e.fold
+            if sorted(idx) == [0, 1, 2, 3] and len(set(lengths)) == 1 and len(set(folds)) == 1:
+                out.append((e.t, "deform", (None, lengths[0], folds[0])))
+            else:
+                out.extend((e.t, "deform", (i, lengths[i], folds[i])) for i in idx)
+    return out
+
+
+def duration_of(scn: Scenario, quick: bool) -> float:
+    """Run length: the scenario's ``quick_duration_s`` under ``--quick``, else ``duration_s``."""
+    return scn.quick_duration_s if quick else scn.duration_s
+
+
+# ---------------------------------------------------------------- running
+def run_scenario(scenario: Scenario | str, controller: str | None = None, kernels: str = "float32",
+                 transport: str = "inprocess", quick: bool = False, airframe: Airframe | None = None,
+                 params=None, **transport_options) -> RunResult:
+    """Run ``scenario`` (object, name or file) and return its :class:`RunResult` with metrics.
+
+    ``controller`` defaults to the scenario's own; ``kernels`` is ``float32`` or
+    ``fixed`` (ADRC only: the baselines run in float).
+    """
+    scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    controller = controller or scn.controller
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    if kernels not in KERNELS:
+        raise ValueError(f"kernels must be one of {KERNELS}, got {kernels!r}")
+    if transport not in TRANSPORTS:
+        raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
+    af = airframe or load_airframe(scn.airframe)
+    duration = duration_of(scn, quick)
+    if transport == "inprocess":
+        traj, wall, misses, notes = _run_inprocess(scn, af, controller, kernels, duration, params)
+    else:
+        try:
+            from . import runner_mavlink
+        except ImportError as exc:
+            raise TransportUnavailable(f"lab.runner_mavlink cannot be imported: {exc}") from exc
+        traj, wall, misses, notes = runner_mavlink.run(scn, af, controller, kernels, duration,
+                                                       params=params, **transport_options)
+        if "recover_from_t" in scn.metrics:
+            _attitude_reference_from_twin(scn, af, controller, kernels, duration, params, traj, notes)
+    result = RunResult(scenario=scn.name, controller=controller, kernels=kernels, transport=transport,
+                       sim_time_s=float(len(traj.time)) * 0.001, wall_time_s=wall, ticks=len(traj.time),
+                       deadline_misses=misses, metrics=compute_metrics(scn, traj, af), trajectory=traj,
+                       quick=quick, notes=notes)
+    return result
+
+
+def _attitude_reference_from_twin(scn, af, controller, kernels, duration, params, traj, notes) -> None:
+    """The position loop's attitude reference is not on the MAVLink wire; take it from the in-process
+    run of the same schedule, *if* that run is the same trajectory (plant positions equal as float32
+    and rotor commands equal), so ``pitch_recovery_s`` is measured on the MAVLink trajectory itself."""
+    from . import runner_mavlink
+    twin = runner_mavlink.inprocess_equivalent(scn, af, controller, kernels, duration, params)
+    if np.array_equal(traj.position, twin.position.astype(np.float32)) and \
+            np.array_equal(traj.rotor_cmd, twin.rotor_cmd):
+        traj.att_ref = twin.att_ref
+        notes.append("attitude reference taken from the bit-identical in-process twin of this run")
+    else:
+        notes.append("in-process twin differs from this MAVLink run: pitch_recovery_s not measured")
+
+
+def _run_inprocess(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params, wall: WallClock = SYSTEM):
+    from . import loop
+    contacts = [(c.t_start, c.t_end, c.force_body, c.point_body) for c in scn.contacts]
+    t0 = wall.perf_counter()
+    traj = loop.run(af, duration, controller=controller, kernels=kernels, schedule=loop_schedule(scn, af),
+                    wind=(scn.wind_steady_ned, scn.wind_w20), contacts=contacts, seed=scn.seed, params=params,
+                    initial_position=scn.initial_position_ned, on_ground=not scn.initial_hover)
+    elapsed = wall.perf_counter() - t0
+    refused = [f"t={t:g} s {kind} {args} refused: {res}" for t, kind, args, res in traj.events
+               if res is False or (isinstance(res, tuple) and res and res[0] is False)]
+    # in process there is no scheduler and no wall-clock deadline: nothing can be missed
+    return traj, elapsed, 0, refused
+
+
+# ---------------------------------------------------------------- metrics
+def _angle_diff(a: np.ndarray, b) -> np.ndarray:
+    """a - b wrapped to (-pi, pi] (yaw crosses +-180 deg)."""
+    return (np.asarray(a) - np.asarray(b) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def true_disturbance_accel(traj, af: Airframe) -> np.ndarray:
+    """The plant's true external force per unit mass, NED m/s^2, (N, 3).
+
+    This is the quantity the translational ESO channels estimate in their own
+    units (z3 is an acceleration: the plant is x'' = f + b u with u the virtual
+    acceleration): rotor-wind extra lift, aerodynamic drag and contact forces,
+    divided by the vehicle's (constant) mass.  Model errors the ESO also
+    absorbs (e.g. thrust lag) are not in it, which is why the comparison is a
+    correlation and not a difference.
+    """
+    return np.asarray(traj.dist_force) / af.total_mass
+
+
+def compute_metrics(scn: Scenario, traj, af: Airframe) -> dict[str, float | None]:
+    """Every metric of :data:`prunefc.scenario.METRICS` that is defined for this scenario (None if not).
+
+    Definitions (t_e = ``[metrics] event_t``):
+
+    - ``pos_err_final_m``: distance of the last sample from the last position setpoint.
+    - ``pos_dev_max_m``: largest distance from the position setpoint at or after
+      t_e; only for a hold (the setpoint was set before t_e and does not
+      change from t_e on; for a step commanded at t_e it would be the step).
+    - ``z_rmse_m``: RMS altitude error against the z setpoint from ``settle_t``
+      on (or from t_e on for a hold).
+    - ``att_dev_max_deg``: in position mode, the largest change of roll, pitch
+      or yaw at or after t_e from the mean attitude over the second before t_e
+      (the undisturbed hover attitude, tilted into a steady wind); for a climb
+      from rest (t_e = 0) that is the largest tilt.  In attitude mode, the
+      largest tracking error against the commanded attitude over the last
+      second of each step.
+    - ``overshoot_pct`` / ``settling_time_s`` (2 % band): the position step
+      from the initial position to the target, or the attitude steps
+      (worst axis, window from each step to ``step_end_t``), timed from the
+      step's own event.
+    - ``eso_corr``: Pearson correlation of the z-channel ESO estimate z3 with
+      :func:`true_disturbance_accel` (z), from t_e on; ADRC only, and only
+      where the true disturbance varies (std > 0.01 m/s^2).
+    - ``pitch_recovery_s``: time after ``recover_from_t`` from which pitch stays
+      within 0.5 deg of the inner loop's pitch reference to the end.
+    """
+    t = traj.time
+    mcfg = scn.metrics
+    t_e = float(mcfg.get("event_t", 0.0))
+    out: dict[str, float | None] = {k: None for k in
+                                    ("pos_err_final_m", "pos_dev_max_m", "z_rmse_m", "att_dev_max_deg",
+                                     "overshoot_pct", "settling_time_s", "eso_corr", "pitch_recovery_s")}
+    if t[-1] < t_e:
+        return out
+    pos = traj.position
+    posmode = traj.mode == 0
+    after = t >= t_e - 1e-9
+    attitude_scenario = any(e.kind == "attitude" for e in scn.events)
+
+    if posmode[-1]:
+        out["pos_err_final_m"] = M.final_error(pos, scn.target)
+    sp = traj.setpoint[:, :3]
+    k_e = int(np.argmax(after))
+    # a hold: the setpoint was already active before t_e and does not change from t_e on
+    hold = k_e > 0 and bool(np.all(posmode[k_e - 1:])) and bool(np.all(sp[k_e - 1:] == sp[k_e]))
+    if hold:
+        out["pos_dev_max_m"] = M.max_deviation(t, pos, sp, t_e)
+    t_z = float(mcfg.get("settle_t", t_e))
+    if np.all(posmode) and t[-1] >= t_z and ("settle_t" in mcfg or hold):
+        out["z_rmse_m"] = M.rmse(t, pos[:, 2], sp[:, 2], t_z)
+
+    if attitude_scenario:
+        _attitude_step_metrics(scn, traj, out)
+    else:
+        pre = (t >= t_e - PRE_EVENT_WINDOW_S) & (t < t_e - 1e-9)
+        ref = traj.euler[pre].mean(axis=0) if pre.any() else traj.euler[np.argmax(after)]
+        out["att_dev_max_deg"] = float(np.degrees(np.max(np.abs(_angle_diff(traj.euler[after], ref)))))
+        start = np.asarray(scn.initial_position_ned)
+        target = np.asarray(scn.target)
+        steps = [e for e in scn.events if e.kind == "position"]
+        if len(steps) == 1 and np.linalg.norm(target - start) > 0.1:
+            t_s = steps[0].t
+            out["overshoot_pct"] = M.overshoot_pct(t, pos, start, target, t_s)
+            out["settling_time_s"] = M.settling_time(t, pos, start, target, t_s, SETTLING_BAND)
+
+    if traj.controller == "adrc" and t[-1] > t_e:
+        true_z = true_disturbance_accel(traj, af)[after, 2]
+        # a correlation with a (nearly) constant disturbance measures only noise
+        # over MAVLink the ESO is sampled (telemetry rate): correlate at the sample ticks only
+        valid = getattr(traj, "eso_valid", None)
+        sel = np.ones(int(after.sum()), dtype=bool) if valid is None or len(valid) == 0 else valid[after]
+        if sel.sum() > 10 and float(np.std(true_z[sel])) > ESO_MIN_STD:
+            out["eso_corr"] = M.correlation(traj.eso_z3[after, 2][sel], true_z[sel])
+
+    if "recover_from_t" in mcfg and t[-1] >= float(mcfg["recover_from_t"]) \
+            and not np.isnan(traj.att_ref[t >= float(mcfg["recover_from_t"]), 1]).any():
+        out["pitch_recovery_s"] = M.recovery_time(t, traj.euler[:, 1], traj.att_ref[:, 1],
+                                                  float(mcfg["recover_from_t"]),
+                                                  math.radians(PITCH_RECOVERY_TOL_DEG))
+    return out
+
+
+def _attitude_step_metrics(scn: Scenario, traj, out: dict) -> None:
+    """Overshoot, settling and end-of-step tracking error of the attitude steps (worst axis)."""
+    t = traj.time
+    att_events = [e for e in scn.events if e.kind == "attitude"]
+    overs, settles, errs = [], [], []
+    for i, e in enumerate(att_events):
+        t0 = e.t
+        t1 = att_events[i + 1].t if i + 1 < len(att_events) else float(scn.metrics.get("step_end_t", t[-1]))
+        t1 = min(t1, float(t[-1]))
+        win = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+        if not win.any():
+            continue
+        k0 = int(np.argmax(t >= t0 - 1e-9))
+        start = traj.euler[max(k0 - 1, 0)]
+        cmd = np.array([e.roll, e.pitch, e.yaw])
+        tw, ew = t[win], traj.euler[win]
+        for ax in range(3):
+            if abs(_angle_diff(cmd[ax], start[ax])) < math.radians(0.5):
+                continue
+            y = start[ax] + _angle_diff(ew[:, ax], start[ax])
+            y = y.reshape(-1, 1)
+            overs.append(M.overshoot_pct(tw, y, [start[ax]], [cmd[ax]], t0))
+            settles.append(M.settling_time(tw, y, [start[ax]], [cmd[ax]], t0, SETTLING_BAND))
+        last = tw >= tw[-1] - 1.0
+        errs.append(float(np.degrees(np.max(np.abs(_angle_diff(ew[last], cmd))))))
+    if overs:
+        out["overshoot_pct"] = max(overs)
+        out["settling_time_s"] = max(settles)
+    if errs:
+        out["att_dev_max_deg"] = max(errs)
+
+
+# ---------------------------------------------------------------- floors
+#: issue 6 floors for ADRC: (scenario prefix or name, metric, bound, "<" or ">=")
+FLOORS: tuple[tuple[str, str, float, str], ...] = (
+    ("position-step", "pos_err_final_m", 0.02, "<"),
+    ("position-step", "overshoot_pct", 5.0, "<"),
+    ("deform-single-extend", "pos_dev_max_m", 0.05, "<"),
+    ("deform-single-fold", "pos_dev_max_m", 0.05, "<"),
+    ("deform-double-extend", "pos_dev_max_m", 0.05, "<"),
+    ("deform-double-fold", "pos_dev_max_m", 0.05, "<"),
+    ("deform-quad-fold", "pos_dev_max_m", 0.01, "<"),
+    ("deform-single-extend", "att_dev_max_deg", 2.0, "<"),
+    ("deform-single-fold", "att_dev_max_deg", 2.0, "<"),
+    ("deform-double-extend", "att_dev_max_deg", 2.0, "<"),
+    ("deform-double-fold", "att_dev_max_deg", 2.0, "<"),
+    ("deform-quad-fold", "att_dev_max_deg", 2.0, "<"),
+    ("wind-4", "z_rmse_m", 0.05, "<"),
+    ("eso-disturbance", "eso_corr", 0.9, ">="),
+    ("pruning-force", "pitch_recovery_s", 1.5, "<="),
+)
+
+
+def floor_checks(result: RunResult) -> list[tuple[str, float, str, float | None, bool | None]]:
+    """The issue's floors that apply to ``result``: (metric, bound, op, value, passed).
+
+    ``passed`` is None when the transport cannot measure the metric (the pitch
+    reference of the position loop is not on the MAVLink wire), so "not
+    measured" is never reported as a pass or a miss.
+    """
+    rows = []
+    for name, metric, bound, op in FLOORS:
+        if name != result.scenario:
+            continue
+        v = result.metrics.get(metric)
+        if v is None and metric in UNMEASURED.get(result.transport, ()):
+            rows.append((metric, bound, op, None, None))
+            continue
+        ok = v is not None and math.isfinite(v) and (v < bound if op == "<" else v <= bound if op == "<=" else v >= bound)
+        rows.append((metric, bound, op, v, bool(ok)))
+    return rows
+
+
+#: metrics a transport cannot measure
+UNMEASURED = {"mavlink": ("pitch_recovery_s",)}

@@ -1,0 +1,385 @@
+"""The MAVLink lockstep transport of the scenario runner: real firmware and sim processes.
+
+``prunefc sim`` (the plant behind its HIL server) and ``prunefc firmware`` run as
+separate processes in lockstep; this module is the ground station.  Every
+scheduled command is issued with the gcs library while the plant **holds** at
+the command's tick (sim_bridge/hil.py "hold-at-event"): the firmware is then
+waiting for the state of that tick, so a command it has acknowledged takes
+effect exactly there, and the run is deterministic.
+
+What is recorded, and where it comes from:
+
+- plant ground truth every tick: the sim's own tlog of the HIL link
+  (``--tlog``): ``PRUNEFC_HIL_STATE`` (position, velocity, arms),
+  ``HIL_STATE_QUATERNION`` (attitude), ``PRUNEFC_HIL_TRUTH`` (the true external
+  wrench) and the firmware's answers ``HIL_ACTUATOR_CONTROLS`` /
+  ``PRUNEFC_HIL_ARM_CONTROLS``;
+- the firmware's telemetry on the GCS side: ``PRUNEFC_ESO_STATE`` (raised to its
+  fastest stream rate, 100 Hz), ``ATTITUDE_TARGET`` (attitude mode only),
+  ``PRUNEFC_TIMING`` (deadline misses);
+- setpoints and mode: the schedule the runner itself applied.
+
+Differences from the in-process run, by construction: the firmware accepts an
+arm command only once it has a plant state, so the commands scheduled at
+t = 0 are issued at the hold of tick 1 (t = 1 ms; tick 0 is flown disarmed);
+the ESO is sampled at 100 Hz, not every tick (``eso_valid`` marks the samples);
+the attitude reference of the position loop is not on the wire, so
+``pitch_recovery_s`` is not available; attitude targets are sent once per event
+(not streamed), so the firmware's stream-lost failsafe ``FS_SP_TIMEOUT`` is
+switched off for scenarios that use them; a hovering start arms with the force
+flag (param2 = 21196).  :func:`inprocess_equivalent` runs the
+in-process loop with exactly the MAVLink run's schedule, which a test compares
+tick for tick.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from prunefc import hilcodec
+from prunefc.airframe import Airframe
+from prunefc.scenario import Scenario
+from prunefc.wallclock import SYSTEM, WallClock
+
+from . import loop
+
+#: the commands scheduled at t = 0 are issued here (the firmware needs one plant state to arm)
+FIRST_COMMAND_T = 0.001
+#: fastest stream interval the firmware accepts (us)
+STREAM_US = 10_000
+#: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (arming in the air)
+FORCE_MAGIC = 21196
+#: wall-clock limits
+START_TIMEOUT_S = 30.0
+RUN_TIMEOUT_S = 900.0
+
+
+@dataclass
+class MavTrajectory(loop.Trajectory):
+    """A :class:`lab.loop.Trajectory` recorded over MAVLink, with the ESO sample mask."""
+
+    eso_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def _free_port(kind: int) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def command_plan(scn: Scenario, af: Airframe) -> list[tuple[float, list[tuple]]]:
+    """The hold times and, at each, the loop-schedule entries to issue there (arm first).
+
+    Entries are :func:`lab.runner.loop_schedule`'s; those at t < 1 ms move to 1 ms.
+    """
+    from .runner import loop_schedule
+    # a hovering start arms in the air: ARM with param2 = 21196 (force), as PX4 has it
+    plan: dict[float, list[tuple]] = {FIRST_COMMAND_T: [(FIRST_COMMAND_T, "arm", (bool(scn.initial_hover),))]}
+    for t, kind, args in loop_schedule(scn, af):
+        t = max(t, FIRST_COMMAND_T)
+        plan.setdefault(t, []).append((t, kind, args))
+    return sorted(plan.items())
+
+
+def inprocess_equivalent(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float,
+                         params=None) -> loop.Trajectory:
+    """The in-process loop flying exactly what the MAVLink run flies (disarmed tick 0, commands at 1 ms).
+
+    Setpoints go through float32 as they do on the wire.
+    """
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    sched = []
+    for _, entries in command_plan(scn, af):
+        for t, kind, args in entries:
+            if kind == "position":
+                args = tuple(f32(a) for a in args)
+            elif kind == "attitude":
+                args = attitude_as_received(af, *args)
+            sched.append((t, kind, args))
+    contacts = [(c.t_start, c.t_end, c.force_body, c.point_body) for c in scn.contacts]
+    return loop.run(af, duration, controller=controller, kernels=kernels, schedule=sched,
+                    wind=(scn.wind_steady_ned, scn.wind_w20), contacts=contacts, seed=scn.seed, params=params,
+                    initial_position=scn.initial_position_ned, on_ground=not scn.initial_hover, armed=False)
+
+
+def thrust_fraction(af: Airframe, thrust_n: float) -> float:
+    """SET_ATTITUDE_TARGET thrust: newtons as a fraction of four rotors at ``speed_max``."""
+    return thrust_n / (4.0 * af.kf * af.speed_max ** 2)
+
+
+def attitude_as_received(af: Airframe, roll: float, pitch: float, yaw: float, thrust_n: float) -> tuple:
+    """The attitude target the firmware applies after the wire: float32 quaternion and thrust, back to Euler."""
+    from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
+    q = [float(v) for v in np.float32(quaternion_from_euler(roll, pitch, yaw))]
+    n = math.sqrt(sum(v * v for v in q))
+    r, p, y = euler_from_quaternion([v / n for v in q])
+    return (r, p, y, float(np.float32(thrust_fraction(af, thrust_n))) * 4.0 * af.kf * af.speed_max ** 2)
+
+
+class _Procs:
+    """The sim and firmware processes of one run (started here, ended here by their pids)."""
+
+    def __init__(self, workdir: Path):
+        self.workdir = workdir
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, args: list[str]) -> subprocess.Popen:
+        out = open(self.workdir / f"{name}.log", "wb")
+        p = subprocess.Popen([sys.executable, *args], stdout=out, stderr=subprocess.STDOUT,
+                             cwd=str(Path(__file__).resolve().parents[1]))
+        self.procs.append((name, p))
+        return p
+
+    def log(self, name: str) -> str:
+        path = self.workdir / f"{name}.log"
+        return path.read_text(errors="replace")[-2000:] if path.exists() else ""
+
+    def stop(self) -> None:
+        for _, p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for _, p in self.procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+class StartFailure(RuntimeError):
+    """The sim did not come up (e.g. a free port taken by someone else in between): worth one retry."""
+
+
+def run(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params=None,
+        keep_dir: str | None = None, attempts: int = 2):
+    """Fly ``scn`` through the processes; returns ``(trajectory, wall_s, deadline_misses, notes)``."""
+    for attempt in range(attempts):
+        try:
+            return _run_once(scn, af, controller, kernels, duration, params, keep_dir)
+        except StartFailure:
+            if attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params,
+              keep_dir: str | None, wall: WallClock = SYSTEM):
+    from gcs.client import GcsError, Vehicle
+    from gcs.sim import SimControl
+
+    from .runner import TransportUnavailable
+    m = _mavlink()
+    work = Path(tempfile.mkdtemp(prefix="prunefc-mav-"))
+    hil, ctl = _free_port(socket.SOCK_STREAM), _free_port(socket.SOCK_DGRAM)
+    api, gcs_port, vport = (_free_port(socket.SOCK_DGRAM) for _ in range(3))
+    plan = command_plan(scn, af)
+    sim_args = ["-m", "sim_bridge", "--port", str(hil), "--control-port", str(ctl), "--world", scn.source,
+                "--seed", str(scn.seed), "--duration", f"{duration:.6f}", "--tlog", str(work / "sim.tlog"),
+                "--quiet", "--watchdog", "30"]
+    for t, _ in plan:
+        sim_args += ["--hold-at", f"{t:.6f}"]
+    fw_args = ["-m", "firmware_py", "--hil", f"127.0.0.1:{hil}", "--api-port", str(api), "--api-remote",
+               f"127.0.0.1:{vport}", "--gcs-port", str(gcs_port), "--gcs-remote", "none", "--controller",
+               controller, "--kernels", kernels, "--param-file", str(work / "params.txt"), "--quiet"]
+    procs = _Procs(work)
+    telemetry: dict[str, list] = {"eso": [], "att": [], "timing": []}
+    notes: list[str] = []
+    v = sc = None
+    t0 = wall.perf_counter()
+    try:
+        sim = procs.start("sim", sim_args)
+        _wait_port(hil, sim, procs)
+        procs.start("firmware", fw_args)
+        v = Vehicle(f"udpin:127.0.0.1:{vport}", timeout=START_TIMEOUT_S)
+        v.add_listener(lambda msg: _capture(msg, telemetry))
+        sc = SimControl(port=ctl, timeout=START_TIMEOUT_S)
+        v.wait_heartbeat(START_TIMEOUT_S)
+        first = True
+        for t_hold, entries in plan:
+            sc.wait_held(t_hold, timeout=RUN_TIMEOUT_S)
+            if first:
+                first = False
+                for msg_id in (m.MAVLINK_MSG_ID_PRUNEFC_ESO_STATE, m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED):
+                    v.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, STREAM_US)
+                for name, value in (params or {}).items():
+                    v.param_set(name, value)
+                if any(kind == "attitude" for _, es in plan for _, kind, _ in es):
+                    # the schedule sends each attitude target once (as the in-process loop does),
+                    # not as a stream: the firmware's stream-lost failsafe would end attitude mode
+                    v.param_set("FS_SP_TIMEOUT", 0.0)
+                    notes.append("FS_SP_TIMEOUT = 0: attitude targets are sent once per event, not streamed")
+            for _, kind, args in entries:
+                try:
+                    _issue(v, m, af, kind, args)
+                except GcsError as exc:
+                    if kind == "arm" and "not on the ground" in str(exc):
+                        raise TransportUnavailable(
+                            f"{scn.name} starts in the air and this firmware refuses to arm in the air "
+                            f"even when forced ({exc}); run it with --inprocess") from None
+                    notes.append(f"t={t_hold:g} s {kind} {args} refused: {exc}")
+            sc.resume()
+        if sim.wait(timeout=RUN_TIMEOUT_S) != 0:
+            raise RuntimeError(f"sim exited with {sim.returncode}: {procs.log('sim')}")
+        elapsed = wall.perf_counter() - t0
+        wall.sleep(0.05)   # the last telemetry datagrams
+    except StartFailure:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    except (GcsError, subprocess.TimeoutExpired) as exc:
+        raise RuntimeError(f"MAVLink run of {scn.name} failed: {exc}\n--- sim:\n{procs.log('sim')}\n"
+                           f"--- firmware:\n{procs.log('firmware')}") from exc
+    finally:
+        for h in (v, sc):
+            if h is not None:
+                h.close()
+        procs.stop()
+    try:
+        traj = _from_logs(work / "sim.tlog", telemetry, scn, af, plan, duration, controller, kernels)
+    finally:
+        if keep_dir:
+            shutil.copytree(work, keep_dir, dirs_exist_ok=True)
+        shutil.rmtree(work, ignore_errors=True)
+    misses = max((t.deadline_misses for t in telemetry["timing"] if t.task_id == 0), default=0)
+    return traj, elapsed, int(misses), notes
+
+
+def _mavlink():
+    from prunefc.dialect import mavlink
+    return mavlink()
+
+
+def _wait_port(port: int, proc: subprocess.Popen, procs: _Procs, wall: WallClock = SYSTEM) -> None:
+    deadline = wall.monotonic() + START_TIMEOUT_S
+    while wall.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise StartFailure(f"sim exited at start: {procs.log('sim')}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        wall.sleep(0.05)
+    raise StartFailure("sim did not open its HIL port")
+
+
+def _capture(msg, telemetry: dict) -> None:
+    t = msg.get_type()
+    if t == "PRUNEFC_ESO_STATE":
+        telemetry["eso"].append((int(msg.time_usec), list(msg.z3)))
+    elif t == "ATTITUDE_TARGET":
+        telemetry["att"].append((int(msg.time_boot_ms), list(msg.q)))
+    elif t == "PRUNEFC_TIMING":
+        telemetry["timing"].append(msg)
+
+
+def _issue(v, m, af: Airframe, kind: str, args: tuple) -> None:
+    """One schedule entry as the GCS sends it; returns once the firmware has processed it."""
+    from gcs.client import GcsError, quaternion_from_euler
+    if kind == "arm":
+        if args and args[0]:
+            v.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_MAGIC)
+        else:
+            v.arm()
+        return
+    if kind == "position":
+        x, y, z, yaw = args
+        v.send(m.MAVLink_set_position_target_local_ned_message(
+            v.time_boot_ms, v.target_system, v.target_component, m.MAV_FRAME_LOCAL_NED, 0b0000100111111000,
+            x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0))
+        _confirm(v, m, m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, "POSITION_TARGET_LOCAL_NED",
+                 lambda pt: (pt.x, pt.y, pt.z) == tuple(float(np.float32(a)) for a in (x, y, z)))
+        return
+    if kind == "attitude":
+        roll, pitch, yaw, thrust_n = args
+        frac = thrust_fraction(af, thrust_n)
+        v.send(m.MAVLink_set_attitude_target_message(v.time_boot_ms, v.target_system, v.target_component,
+                                                     0b00000111, quaternion_from_euler(roll, pitch, yaw),
+                                                     0, 0, 0, frac))
+        _confirm(v, m, m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, "ATTITUDE_TARGET",
+                 lambda at: abs(at.thrust - np.float32(frac)) < 1e-6)
+        return
+    if kind == "deform":
+        arm, length, fold = args
+        v.deform(0 if arm is None else arm + 1, length, math.degrees(fold))
+        return
+    raise GcsError(f"schedule entry {kind} cannot be sent over MAVLink")
+
+
+def _confirm(v, m, request_id: int, mtype: str, ok) -> None:
+    """Setpoints have no ACK: a request acknowledged after them proves they were processed in order;
+    the requested message (sent at once, also while the plant holds) shows the value in force."""
+    from gcs.client import GcsError
+    with v._cond:
+        v.latest.pop(mtype, None)
+    v.command(m.MAV_CMD_REQUEST_MESSAGE, request_id)
+    msg = v.wait_until(lambda: v.latest.get(mtype), 5.0, mtype)
+    if not ok(msg):
+        raise GcsError(f"setpoint not in force after it was sent: {msg}")
+
+
+def _from_logs(tlog_path: Path, telemetry: dict, scn: Scenario, af: Airframe, plan, duration: float,
+               controller: str, kernels: str) -> MavTrajectory:
+    """Per-tick arrays from the sim's HIL tlog, the GCS telemetry and the applied schedule."""
+    from prunefc.tlog import read_tlog
+    from sim_bridge.plant import euler_from_quaternion
+    n = int(round(duration / 0.001))
+    nan = lambda *s: np.full((n,) + s, np.nan)  # noqa: E731
+    pos, vel, euler, rotor_cmd = nan(3), nan(3), nan(3), nan(4)
+    lengths, folds, len_cmd, fold_cmd = nan(4), nan(4), nan(4), nan(4)
+    dforce, dmoment = nan(3), nan(3)
+    for _, msg in read_tlog(tlog_path):
+        t = msg.get_type()
+        k = int(getattr(msg, "time_usec", -1)) // 1000
+        if not 0 <= k < n:
+            continue
+        if t == "PRUNEFC_HIL_STATE":
+            pos[k], vel[k], lengths[k], folds[k] = msg.position_ned, msg.velocity_ned, msg.length, msg.fold
+        elif t == "HIL_STATE_QUATERNION":
+            euler[k] = euler_from_quaternion(np.array(msg.attitude_quaternion, dtype=float))
+        elif t == "PRUNEFC_HIL_TRUTH":
+            dforce[k], dmoment[k] = msg.force_ned, msg.moment_body
+        elif t == "HIL_ACTUATOR_CONTROLS":
+            rotor_cmd[k] = hilcodec.decode_rotor_controls(np.array(msg.controls[:4], dtype=np.float32), af.speed_max)
+        elif t == "PRUNEFC_HIL_ARM_CONTROLS":
+            len_cmd[k], fold_cmd[k] = msg.length, msg.fold
+    missing = int(np.isnan(pos[:, 0]).sum())
+    if missing:
+        raise RuntimeError(f"sim tlog lacks the state of {missing} of {n} ticks")
+    eso = np.zeros((n, 6))
+    valid = np.zeros(n, dtype=bool)
+    for t_us, z3 in telemetry["eso"]:
+        k = t_us // 1000
+        if 0 <= k < n:
+            eso[k], valid[k] = z3, True
+    # sample-and-hold between ESO samples, for plots
+    idx = np.maximum.accumulate(np.where(valid, np.arange(n), 0))
+    eso = eso[idx]
+    setpoint, mode = np.zeros((n, 4)), np.zeros(n, dtype=np.int8)
+    setpoint[:, :3] = scn.initial_position_ned
+    for t_hold, entries in plan:
+        k = int(round(t_hold * 1000))
+        for _, kind, args in entries:
+            if kind == "position":
+                setpoint[k:] = [float(np.float32(a)) for a in args]
+                mode[k:] = 0
+            elif kind == "attitude":
+                setpoint[k:] = args
+                mode[k:] = 1
+    att_ref = np.full((n, 3), np.nan)
+    for t_ms, q in telemetry["att"]:
+        k = t_ms
+        if 0 <= k < n:
+            att_ref[k] = euler_from_quaternion(np.array(q, dtype=float))
+    return MavTrajectory(
+        time=np.arange(n) * 0.001, position=pos, velocity=vel, euler=euler, rotor_speed=np.full((n, 4), np.nan),
+        rotor_cmd=rotor_cmd, arm_lengths=lengths, fold_angles=folds, arm_length_cmd=len_cmd, fold_cmd=fold_cmd,
+        eso_z3=eso, dist_force=dforce, dist_moment=dmoment, setpoint=setpoint, att_ref=att_ref, mode=mode,
+        flags=np.zeros(n, dtype=np.int32), controller=controller, kernels=kernels, eso_valid=valid)

@@ -1,0 +1,94 @@
+"""``prunefc scenario NAME|FILE``: run one scenario and report its metrics (text, JSON, plot)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from prunefc.scenario import ScenarioError, list_scenarios, load_scenario
+
+from . import runner
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command's argument parser."""
+    p = argparse.ArgumentParser(
+        prog="prunefc scenario",
+        description="Run one of the paper's experiments (or a scenario file) and report its metrics. "
+                    "Bundled scenarios: " + ", ".join(list_scenarios()) + ".")
+    p.add_argument("scenario", help="scenario name or path to a scenario .toml file")
+    p.add_argument("--controller", choices=runner.CONTROLLERS, default=None,
+                   help="controller to fly (default: the scenario's own, normally adrc)")
+    p.add_argument("--kernels", choices=runner.KERNELS, default="float32",
+                   help="ADRC kernel build: float32 or Q-format fixed point (default float32)")
+    p.add_argument("--inprocess", action="store_true",
+                   help="run FlightCore and Plant in this process (no sockets) instead of the "
+                        "firmware and sim processes in MAVLink lockstep")
+    p.add_argument("--json", metavar="FILE", help="write the result record as JSON ('-' = stdout)")
+    p.add_argument("--plot", metavar="FILE", help="write a PNG of the run (position, attitude, arms, ESO)")
+    p.add_argument("--quick", action="store_true", help="the scenario's short variant (quick_duration_s)")
+    return p
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "never"
+    return f"{v:.4g}"
+
+
+def summary(result: runner.RunResult, report: list[str]) -> str:
+    """Human-readable lines: the run, the reported metrics and the floors that apply."""
+    lines = [f"{result.scenario}: {result.controller}/{result.kernels} via {result.transport}, "
+             f"{result.sim_time_s:.3f} s simulated in {result.wall_time_s:.2f} s wall, {result.ticks} ticks, "
+             f"{result.deadline_misses} deadline misses"]
+    keys = report or [k for k, v in result.metrics.items() if v is not None]
+    for k in keys:
+        lines.append(f"  {k:<18} {_fmt(result.metrics.get(k))}")
+    if result.controller == "adrc":
+        for metric, bound, op, value, ok in runner.floor_checks(result):
+            verdict = "not measured by this transport" if ok is None else "ok" if ok else "MISSED"
+            lines.append(f"  floor {metric} {op} {bound:g}: {_fmt(value)} {verdict}")
+    lines += [f"  note: {n}" for n in result.notes]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 ok, 2 bad scenario or option)."""
+    args = build_parser().parse_args(argv)
+    try:
+        scn = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"prunefc scenario: {exc}", file=sys.stderr)
+        return 2
+    transport = "inprocess" if args.inprocess else "mavlink"
+    try:
+        result = runner.run_scenario(scn, controller=args.controller, kernels=args.kernels,
+                                     transport=transport, quick=args.quick)
+    except ImportError as exc:          # e.g. fixed-point kernels not built
+        print(f"prunefc scenario: {exc}", file=sys.stderr)
+        return 3
+    except runner.TransportUnavailable as exc:
+        print(f"prunefc scenario: MAVLink lockstep transport unavailable: {exc}\n"
+              f"  (use --inprocess to run FlightCore and Plant in one process)", file=sys.stderr)
+        return 3
+    # with --json - the record owns stdout; the summary goes to stderr
+    print(summary(result, list(scn.metrics.get("report", []))),
+          file=sys.stderr if args.json == "-" else sys.stdout)
+    if args.json:
+        text = json.dumps(result.to_json(), indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text + "\n")
+    if args.plot:
+        from . import figures
+        figures.plot_run(result, scn, args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
