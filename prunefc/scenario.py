@@ -5,6 +5,31 @@ timed events (setpoints and deform commands, which a GCS would send), the world
 (steady wind, Dryden intensity, pruning contact forces, which the plant applies),
 the duration and which metrics to compute.  This module only reads and
 validates them; running them is the runner's job, in process or through MAVLink.
+
+The world part of a file (``[initial]``, ``[wind]``, ``[[contacts]]``, plus
+``[[gusts]]``, ``hold_at`` and ``seed``) is what the plant applies.
+:func:`load_world` reads only that part, from a scenario file or from a world
+file that has nothing else, for the plant simulator (``prunefc sim --world``).
+:func:`load_scenario` reads the same part with the same section readers, so a
+file means the same thing, and fails the same way, wherever it is read::
+
+    seed = 14
+    hold_at = [10.0]                   # s: the plant holds here until released
+    [initial]
+    position_ned = [0.0, 0.0, -3.0]
+    hover = true                       # start hovering (rotors at hover speed)
+    [wind]
+    steady_ned = [-3.0, 3.0, 0.0]      # m/s
+    w20 = 5.0                          # Dryden intensity (m/s at 20 ft); 0 = none
+    [[gusts]]                          # 1-cosine discrete gust added to the steady wind
+    t = 12.0                           # s, start
+    duration = 2.0                     # s
+    peak_ned = [4.0, 0.0, 0.0]         # m/s at mid-gust
+    [[contacts]]
+    t_start = 3.0
+    t_end = 3.6
+    force_body = [-20.0, 0.0, -20.0]   # N, body FRD
+    point_body = [1.0, 0.0, 0.0]       # m; the body origin when left out
 """
 from __future__ import annotations
 
@@ -63,6 +88,34 @@ class Contact:
 
 
 @dataclass(frozen=True)
+class Gust:
+    """A 1-cosine gust added to the steady wind: from ``t`` for ``duration`` s, ``peak_ned`` (m/s) at mid-gust."""
+
+    t: float
+    duration: float
+    peak_ned: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The world part of a scenario or world file: start state, wind, contacts, gusts, hold points, seed.
+
+    ``event_times`` are the ``[[events]]`` times in file order (a runner may
+    hold the plant at them); ``seed`` is None when the file names none.
+    """
+
+    initial_position_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_hover: bool = False
+    wind_steady_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_w20: float = 0.0
+    contacts: tuple[Contact, ...] = ()
+    gusts: tuple[Gust, ...] = ()
+    hold_at: tuple[float, ...] = ()
+    event_times: tuple[float, ...] = ()
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario."""
 
@@ -94,21 +147,69 @@ def _vec(table: dict, key: str, where: str, default=None) -> tuple[float, float,
     value = table.get(key, default)
     if value is None:
         raise ScenarioError(f"{where}: missing '{key}'")
-    if not isinstance(value, list) or len(value) != 3 or not all(
+    if not isinstance(value, (list, tuple)) or len(value) != 3 or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
         raise ScenarioError(f"{where}: '{key}' must be a list of 3 finite numbers, got {value!r}")
     return tuple(float(v) for v in value)  # type: ignore[return-value]
+
+
+def _number(value: Any, key: str, where: str, lo=-math.inf, hi=math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: '{key}' must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise ScenarioError(f"{where}: '{key}' = {value} is outside [{lo}, {hi}]")
+    return float(value)
 
 
 def _num(table: dict, key: str, where: str, default=None, lo=-math.inf, hi=math.inf) -> float:
     value = table.get(key, default)
     if value is None:
         raise ScenarioError(f"{where}: missing '{key}'")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: '{key}' must be a finite number, got {value!r}")
-    if not lo <= value <= hi:
-        raise ScenarioError(f"{where}: '{key}' = {value} is outside [{lo}, {hi}]")
-    return float(value)
+    return _number(value, key, where, lo, hi)
+
+
+def _table(raw: dict, key: str, where: str) -> dict:
+    """``[key]``, empty when absent."""
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: '{key}' must be a table ([{key}]), got {value!r}")
+    return value
+
+
+def _tables(raw: dict, key: str, where: str) -> list[dict]:
+    """``[[key]]``, empty when absent."""
+    value = raw.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise ScenarioError(f"{where}: '{key}' must be an array of tables ([[{key}]]), got {value!r}")
+    return value
+
+
+def _contact(raw: dict, where: str, duration: float) -> Contact:
+    t0 = _num(raw, "t_start", where, lo=0.0, hi=duration)
+    t1 = _num(raw, "t_end", where, lo=t0, hi=duration)
+    return Contact(t0, t1, _vec(raw, "force_body", where), _vec(raw, "point_body", where, [0.0, 0.0, 0.0]))
+
+
+def _gust(raw: dict, where: str, duration: float) -> Gust:
+    return Gust(_num(raw, "t", where, lo=0.0, hi=duration), _num(raw, "duration", where, lo=1e-3),
+                _vec(raw, "peak_ned", where))
+
+
+def _times(raw: dict, key: str, where: str, duration: float) -> tuple[float, ...]:
+    """A list of plant times (s), each in ``[0, duration]``."""
+    value = raw.get(key, [])
+    if not isinstance(value, list):
+        raise ScenarioError(f"{where}: '{key}' must be a list of times (s), got {value!r}")
+    return tuple(_number(t, f"{key}[{i}]", where, 0.0, duration) for i, t in enumerate(value))
+
+
+def _seed(raw: dict, where: str) -> int | None:
+    if "seed" not in raw:
+        return None
+    try:
+        return int(raw["seed"])
+    except (TypeError, ValueError, OverflowError):
+        raise ScenarioError(f"{where}: 'seed' must be an integer, got {raw['seed']!r}") from None
 
 
 def _event(raw: dict, where: str, duration: float) -> Event:
@@ -149,32 +250,61 @@ def list_scenarios() -> list[str]:
     """Names of the bundled scenarios, in the paper's order (by their ``order`` key)."""
     entries = []
     for p in SCENARIO_DIR.glob("*.toml"):
-        raw = tomllib.loads(p.read_text())
+        raw = read_table(p)
         entries.append((raw.get("order", 99), p.stem))
     return [name for _, name in sorted(entries)]
+
+
+def read_table(path: str | Path, what: str = "scenario file") -> dict[str, Any]:
+    """The TOML table of the file at ``path``; :class:`ScenarioError` naming it when unreadable or not TOML."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such {what}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read {what}: {exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+
+
+def parse_world(raw: dict[str, Any], where: str, duration: float = math.inf) -> WorldSpec:
+    """The world part of a parsed scenario or world file; ``where`` prefixes errors, times run to ``duration`` s."""
+    initial = _table(raw, "initial", where)
+    wind = _table(raw, "wind", where)
+    return WorldSpec(
+        initial_position_ned=_vec(initial, "position_ned", f"{where}: [initial]", [0.0, 0.0, 0.0]),
+        initial_hover=bool(initial.get("hover", False)),
+        wind_steady_ned=_vec(wind, "steady_ned", f"{where}: [wind]", [0.0, 0.0, 0.0]),
+        wind_w20=_num(wind, "w20", f"{where}: [wind]", 0.0, 0.0, 50.0),
+        contacts=tuple(_contact(c, f"{where}: contacts[{i}]", duration)
+                       for i, c in enumerate(_tables(raw, "contacts", where))),
+        gusts=tuple(_gust(g, f"{where}: gusts[{i}]", duration) for i, g in enumerate(_tables(raw, "gusts", where))),
+        hold_at=_times(raw, "hold_at", where, duration),
+        event_times=tuple(_num(e, "t", f"{where}: events[{i}]", lo=0.0, hi=duration)
+                          for i, e in enumerate(_tables(raw, "events", where))),
+        seed=_seed(raw, where),
+    )
+
+
+def load_world(path: str | Path) -> WorldSpec:
+    """Read the world part of a scenario or world file; raises :class:`ScenarioError` naming the file and key.
+
+    Unlike :func:`load_scenario`, nothing is required (no ``duration_s``): the
+    plant simulator runs as long as it is told to.
+    """
+    return parse_world(read_table(path, "world file"), str(path))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario; raises :class:`ScenarioError` naming the file and key."""
     path = resolve(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    raw = read_table(path)
     where = str(path)
     duration = _num(raw, "duration_s", where, lo=0.001, hi=3600.0)
-    initial = raw.get("initial", {})
-    events = tuple(sorted((_event(e, f"{where}: events[{i}]", duration) for i, e in enumerate(raw.get("events", []))),
-                          key=lambda e: e.t))
-    contacts = []
-    for i, c in enumerate(raw.get("contacts", [])):
-        w = f"{where}: contacts[{i}]"
-        t0 = _num(c, "t_start", w, lo=0.0, hi=duration)
-        t1 = _num(c, "t_end", w, lo=t0, hi=duration)
-        contacts.append(Contact(t0, t1, _vec(c, "force_body", w), _vec(c, "point_body", w)))
-    wind = raw.get("wind", {})
+    world = parse_world(raw, where, duration)
+    events = tuple(sorted((_event(e, f"{where}: events[{i}]", duration)
+                           for i, e in enumerate(_tables(raw, "events", where))), key=lambda e: e.t))
     metrics = dict(raw.get("metrics", {}))
     unknown = [k for k in metrics.get("report", []) if k not in METRICS]
     if unknown:
@@ -186,11 +316,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         name=str(raw.get("name", path.stem)), source=where, description=str(raw.get("description", "")),
         figure=str(raw.get("figure", "")), airframe=str(raw.get("airframe", "paper")), controller=controller,
         duration_s=duration,
-        initial_position_ned=_vec(initial, "position_ned", f"{where}: [initial]", [0.0, 0.0, 0.0]),
-        initial_hover=bool(initial.get("hover", False)), events=events, contacts=tuple(contacts),
-        wind_steady_ned=_vec(wind, "steady_ned", f"{where}: [wind]", [0.0, 0.0, 0.0]),
-        wind_w20=_num(wind, "w20", f"{where}: [wind]", 0.0, 0.0, 50.0),
-        seed=int(raw.get("seed", 0)),
+        initial_position_ned=world.initial_position_ned, initial_hover=world.initial_hover, events=events,
+        contacts=world.contacts, wind_steady_ned=world.wind_steady_ned, wind_w20=world.wind_w20,
+        seed=world.seed if world.seed is not None else 0,
         quick_duration_s=_num(raw, "quick_duration_s", where, duration, 0.001, duration),
         metrics=metrics,
     )

@@ -30,6 +30,10 @@ The runner sees the hold (``HEARTBEAT.system_status = MAV_STATE_STANDBY`` and a
 ``PRUNEFC_HIL_STATE`` stamped with the hold time on the control port), sends its
 command to the firmware, waits for the ``COMMAND_ACK``, then releases the plant
 with ``MAV_CMD_DO_PAUSE_CONTINUE`` param1 = 1.  See docs/gcs.md.
+
+This module is the server (sockets, stepping, holds, watchdog); the state
+frames come from :mod:`sim_bridge.encoders` (with the sensor readings of
+:mod:`sim_bridge.sensors`) and the control port is :mod:`sim_bridge.control_port`.
 """
 from __future__ import annotations
 
@@ -44,25 +48,21 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from prunefc import hilcodec
 from prunefc.dialect import mavlink
-from prunefc.mavwire import Framer, Layout, Scanner
+from prunefc.mavwire import Scanner
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
 from prunefc.wallclock import SYSTEM, WallClock
 
+from .control_port import ControlPort
+from .encoders import SIM_COMPID, SIM_SYSID, StateEncoder
+from .sensors import EARTH_RADIUS_M, HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MAG_NED_GAUSS, pressure_hpa
 from .world import World, WorldClock, usec
 
-#: fixed home for HIL_STATE_QUATERNION's lat/lon/alt (PX4's default SITL home, so maps show it)
-HOME_LAT_DEG = 47.397742
-HOME_LON_DEG = 8.545594
-HOME_ALT_M = 488.0
-EARTH_RADIUS_M = 6378137.0
-#: earth magnetic field at home, NED, gauss (what HIL_SENSOR's magnetometer reads, rotated to body)
-MAG_NED_GAUSS = np.array([0.216, 0.0, 0.424])
-_MAG = tuple(MAG_NED_GAUSS.tolist())
+# public names, including those now defined in .sensors and .encoders (still imported from here)
+__all__ = ["EARTH_RADIUS_M", "EXIT_SILENCE", "HOME_ALT_M", "HOME_LAT_DEG", "HOME_LON_DEG", "MAG_NED_GAUSS",
+           "ON_SILENCE", "SIM_COMPID", "SIM_SYSID", "HilConfig", "HilServer", "HilStats", "StateEncoder",
+           "decode_rotors", "make_plant", "pressure_hpa"]
 
-SIM_SYSID = 1
-SIM_COMPID = 25          # MAV_COMP_ID_USER1: the plant is not an autopilot component
 ON_SILENCE = ("hold", "freerun", "exit")
 EXIT_SILENCE = 4         # exit status when on_silence == "exit" fires
 
@@ -101,17 +101,7 @@ class HilStats:
     wall_s: float = 0.0
 
 
-_F32x6 = struct.Struct("<6f")
 _INF = math.inf
-_K_MG = 1000.0 / 9.80665
-
-
-def _clip_int(value: float, lo: int, hi: int) -> int:
-    """Round to the nearest integer, clipped to ``[lo, hi]``; non-finite -> 0."""
-    if not -_INF < value < _INF:      # NaN or infinite
-        return 0
-    v = int(value + 0.5) if value >= 0 else -int(-value + 0.5)
-    return lo if v < lo else hi if v > hi else v
 
 
 def decode_rotors(controls: Sequence[float], speed_max: float) -> list[float]:
@@ -122,178 +112,6 @@ def decode_rotors(controls: Sequence[float], speed_max: float) -> list[float]:
     -0.0), times ``speed_max``.  Four numpy calls cost more than the plant step.
     """
     return [min(max(c, 0.0), 1.0) * speed_max if -_INF < c < _INF else 0.0 for c in controls]
-
-
-def pressure_hpa(alt_m: float) -> float:
-    """ISA static pressure (hPa) at altitude ``alt_m`` above mean sea level (troposphere)."""
-    return 1013.25 * (1.0 - 2.25577e-5 * alt_m) ** 5.25588
-
-
-def _c_packer(enc: "StateEncoder"):
-    """``sim_bridge._hilwire.pack_state`` set up for ``enc``, or None (not built, or it disagrees with Python).
-
-    The C packer is checked once against the Python path on a sample tilted,
-    moving state; on any difference the sim says so and stays in Python.
-    """
-    try:
-        from . import _hilwire
-    except ImportError:
-        return None
-    m = enc.m
-    classes = (m.MAVLink_hil_state_quaternion_message, m.MAVLink_prunefc_hil_state_message,
-               m.MAVLink_prunefc_hil_truth_message, m.MAVLink_hil_sensor_message)
-    if [c.unpacker.size for c in classes] != [64, 64, 32, 65]:
-        return None                                   # a dialect whose layout the C does not know
-    _hilwire.configure(HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M, EARTH_RADIUS_M, enc._cos_lat, 180.0 / math.pi,
-                       _K_MG, _MAG, [c.id for c in classes], [c.crc_extra for c in classes], sys.byteorder == "little")
-
-    class Sample:                                     # a plant-like state with every field non-trivial
-        time_usec = 123_456_789
-        state = np.array([12.3, -45.6, -7.8, 1.25, -2.5, 0.75, 0.9, 0.1, -0.2, 0.3, 0.5, -1.5, 2.5, 800, 810, 820, 830.])
-        arm_lengths = np.array([0.15, 0.18, 0.21, 0.25])
-        fold_angles = np.array([0.3, -0.2, 0.0, 0.7])
-        accel_body = np.array([0.4, -0.3, -9.9])
-
-        def disturbance(self):
-            return np.array([1.5, -2.5, 0.25]), np.array([0.01, -0.02, 0.03])
-
-    plant = Sample()
-    plant.state[6:10] /= np.linalg.norm(plant.state[6:10])
-    force, moment = plant.disturbance()
-    got = _hilwire.pack_state(plant.time_usec, 7, enc.framer.sysid, enc.framer.compid, plant.state,
-                              plant.arm_lengths, plant.fold_angles,
-                              plant.accel_body, force, moment)
-    ref = StateEncoder(m, enc.framer.sysid, enc.framer.compid, use_c=False)
-    ref.framer.seq = 7
-    if got != ref.frames_python(plant):
-        print("sim: the C state packer disagrees with the Python one on this host; using Python", file=sys.stderr)
-        return None
-    return _hilwire.pack_state
-
-
-class StateEncoder:
-    """Packs the plant state at ``t_k`` into the four HIL frames, as one bytes object.
-
-    :meth:`frames` is the per-tick path: ``sim_bridge._hilwire`` (C, built with
-    the other Cython modules) when available, else :meth:`frames_python`: the
-    plant's arrays are read once and
-    turned into Python floats with one ``tolist`` each, and the four frames are
-    packed with precomputed layouts (:class:`prunefc.mavwire.Layout`) into one
-    preallocated buffer.  The float32 rounding of ``prunefc.hilcodec`` (what the
-    in-process loop sees) is done by ``struct``'s ``f`` fields themselves, which
-    round exactly as numpy's float32 cast does; only position and velocity,
-    which also feed integer and derived fields, are rounded explicitly.
-    :meth:`frames_reference` is the plain version through ``hilcodec`` and
-    per-message encoders; all three give the same bytes (tests/test_hil.py).
-    The C packer hands any edge case (a non-finite value, a value beyond float32
-    range) to :meth:`frames_python`, which hands a state beyond float32 range
-    (``struct`` refuses what numpy turns into inf) to :meth:`frames_reference`.
-    """
-
-    def __init__(self, mav_module, sysid: int = SIM_SYSID, compid: int = SIM_COMPID, use_c: bool = True) -> None:
-        self.m = mav_module
-        self.framer = Framer(sysid, compid)
-        classes = (mav_module.MAVLink_hil_state_quaternion_message, mav_module.MAVLink_prunefc_hil_state_message,
-                   mav_module.MAVLink_prunefc_hil_truth_message, mav_module.MAVLink_hil_sensor_message)
-        self._hsq, self._state, self._truth, self._sensor = (self.framer.encoder(c) for c in classes)
-        self._layouts = tuple(Layout(c) for c in classes)
-        self._buf = bytearray(sum(lay.max_frame for lay in self._layouts))
-        self._cos_lat = math.cos(math.radians(HOME_LAT_DEG))
-        self._c = _c_packer(self) if use_c else None
-
-    def frames(self, plant) -> bytes:
-        """``HIL_STATE_QUATERNION + PRUNEFC_HIL_STATE + PRUNEFC_HIL_TRUTH + HIL_SENSOR`` at the plant's time."""
-        if self._c is not None:
-            force, moment = plant.disturbance()
-            try:
-                data = self._c(plant.time_usec, self.framer.seq, self.framer.sysid, self.framer.compid, plant.state,
-                               plant.arm_lengths, plant.fold_angles, plant.accel_body, force, moment)
-            except (ValueError, TypeError):   # arrays not contiguous float64 (a plant-like object of another kind)
-                data = None
-            if data is not None:
-                self.framer.seq = (self.framer.seq + 4) & 0xFF
-                return data
-        return self.frames_python(plant)
-
-    def frames_python(self, plant) -> bytes:
-        """:meth:`frames` in Python: plain floats and precomputed layouts (no C packer, or an edge case)."""
-        x = plant.state.tolist()                  # [p, v, q, omega, n], float64
-        try:
-            p32v32 = _F32x6.unpack(_F32x6.pack(*x[0:6]))   # the float32 position and velocity the firmware gets
-        except OverflowError:
-            return self.frames_reference(plant)
-        t = plant.time_usec
-        px, py, pz, vx, vy, vz = p32v32
-        qw, qx, qy, qz, wx, wy, wz = x[6:13]
-        ax, ay, az = acc = plant.accel_body.tolist()
-        force, moment = plant.disturbance()
-        lat = HOME_LAT_DEG + math.degrees(px / EARTH_RADIUS_M)
-        lon = HOME_LON_DEG + math.degrees(py / (EARTH_RADIUS_M * self._cos_lat))
-        alt = HOME_ALT_M - pz
-        speed_cm = min(65535, int(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0 + 0.5))
-        mn, me, md = _MAG
-        mag_x = (1 - 2 * (qy * qy + qz * qz)) * mn + 2 * (qx * qy + qw * qz) * me + 2 * (qx * qz - qw * qy) * md
-        mag_y = 2 * (qx * qy - qw * qz) * mn + (1 - 2 * (qx * qx + qz * qz)) * me + 2 * (qy * qz + qw * qx) * md
-        mag_z = 2 * (qx * qz + qw * qy) * mn + 2 * (qy * qz - qw * qx) * me + (1 - 2 * (qx * qx + qy * qy)) * md
-        hsq = (t, qw, qx, qy, qz, wx, wy, wz,
-               _clip_int(lat * 1e7, -900000000, 900000000), _clip_int(lon * 1e7, -1800000000, 1800000000),
-               _clip_int(alt * 1000.0, -2**31, 2**31 - 1),
-               _clip_int(vx * 100, -32768, 32767), _clip_int(vy * 100, -32768, 32767),
-               _clip_int(vz * 100, -32768, 32767), speed_cm, speed_cm,
-               _clip_int(ax * _K_MG, -32768, 32767), _clip_int(ay * _K_MG, -32768, 32767),
-               _clip_int(az * _K_MG, -32768, 32767))
-        state = (t, *p32v32, *plant.arm_lengths.tolist(), *plant.fold_angles.tolist())
-        truth = (t, *force.tolist(), *moment.tolist())
-        # fields_updated 0x1FFF: accel, gyro, mag, baro, diff pressure, pressure alt, temperature
-        sensor = (t, *acc, wx, wy, wz, mag_x, mag_y, mag_z, pressure_hpa(alt), 0.0, alt, 15.0, 0x1FFF, 0)
-        buf, pack, (l_hsq, l_state, l_truth, l_sensor) = self._buf, self.framer.pack_into, self._layouts
-        seq = self.framer.seq
-        try:
-            n = pack(buf, 0, l_hsq, hsq)
-            n = pack(buf, n, l_state, state)
-            n = pack(buf, n, l_truth, truth)
-            n = pack(buf, n, l_sensor, sensor)
-        except OverflowError:              # a float beyond float32 range: numpy makes it inf, struct refuses
-            self.framer.seq = seq
-            return self.frames_reference(plant)
-        return bytes(buf[:n])
-
-    def frames_reference(self, plant) -> bytes:
-        """The same four frames through ``prunefc.hilcodec`` and per-message encoders (the oracle of :meth:`frames`)."""
-        t = plant.time_usec
-        x = plant.state                       # one copy of [p, v, q, omega, n]
-        pos, vel, quat, omega, lengths, folds = hilcodec.measurement_from_plant(
-            x[0:3], x[3:6], x[6:10], x[10:13], plant.arm_lengths, plant.fold_angles)
-        px, py, pz = pos.tolist()
-        vx, vy, vz = vel.tolist()
-        wx, wy, wz = omega.tolist()
-        ax, ay, az = plant.accel_body.tolist()
-        force, moment = plant.disturbance()
-        lat = HOME_LAT_DEG + math.degrees(px / EARTH_RADIUS_M)
-        lon = HOME_LON_DEG + math.degrees(py / (EARTH_RADIUS_M * self._cos_lat))
-        alt = HOME_ALT_M - pz
-        speed_cm = min(65535, int(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0 + 0.5))
-        k_mg = 1000.0 / 9.80665
-        # magnetometer: the fixed NED field in body axes (R^T m, R body->NED), in plain floats
-        qw, qx, qy, qz = x[6:10].tolist()
-        mn, me, md = _MAG
-        mag_x = (1 - 2 * (qy * qy + qz * qz)) * mn + 2 * (qx * qy + qw * qz) * me + 2 * (qx * qz - qw * qy) * md
-        mag_y = 2 * (qx * qy - qw * qz) * mn + (1 - 2 * (qx * qx + qz * qz)) * me + 2 * (qy * qz + qw * qx) * md
-        mag_z = 2 * (qx * qz + qw * qy) * mn + 2 * (qy * qz - qw * qx) * me + (1 - 2 * (qx * qx + qy * qy)) * md
-        return b"".join((
-            self._hsq(t, quat.tolist(), wx, wy, wz,
-                      _clip_int(lat * 1e7, -900000000, 900000000), _clip_int(lon * 1e7, -1800000000, 1800000000),
-                      _clip_int(alt * 1000.0, -2**31, 2**31 - 1),
-                      _clip_int(vx * 100, -32768, 32767), _clip_int(vy * 100, -32768, 32767),
-                      _clip_int(vz * 100, -32768, 32767), speed_cm, speed_cm,
-                      _clip_int(ax * k_mg, -32768, 32767), _clip_int(ay * k_mg, -32768, 32767),
-                      _clip_int(az * k_mg, -32768, 32767)),
-            self._state(t, (px, py, pz), (vx, vy, vz), lengths.tolist(), folds.tolist()),
-            self._truth(t, force.tolist(), moment.tolist()),
-            # fields_updated 0x1FFF: accel, gyro, mag, baro, diff pressure, pressure alt, temperature
-            self._sensor(t, ax, ay, az, wx, wy, wz, mag_x, mag_y, mag_z, pressure_hpa(alt), 0.0, alt, 15.0,
-                         0x1FFF, 0),
-        ))
 
 
 class HilServer:
@@ -311,12 +129,8 @@ class HilServer:
             raise ValueError(f"speed must be a positive number, got {self.cfg.speed}")
         self._log_fn = log
         self.m = mavlink()
-        self.ctl_mav = self.m.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=SIM_COMPID)
-        self.ctl_mav.robust_parsing = True
+        self.control = ControlPort(self, self.m, self.cfg.telemetry_period_s)
         self.encoder = StateEncoder(self.m)
-        self._ctl_framer = Framer(SIM_SYSID, SIM_COMPID)
-        self._ctl_state = self._ctl_framer.encoder(self.m.MAVLink_prunefc_hil_state_message)
-        self._ctl_truth = self._ctl_framer.encoder(self.m.MAVLink_prunefc_hil_truth_message)
         self.scanner = Scanner([self.m.MAVLink_hil_actuator_controls_message,
                                 self.m.MAVLink_prunefc_hil_arm_controls_message])
         self._id_act = self.m.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
@@ -329,8 +143,6 @@ class HilServer:
         self.fold_cmd = np.asarray(plant.fold_angles, dtype=np.float64)
         self.listener: socket.socket | None = None
         self.conn: socket.socket | None = None
-        self.ctrl: socket.socket | None = None
-        self.peers: list[tuple[str, int]] = []
         self.holds: deque[int] = deque()
         self.held = False
         self.sent_time_usec = -1
@@ -342,8 +154,6 @@ class HilServer:
         self._silence_reported_at = 0.0
         self._freerun = False
         self._rt_anchor: tuple[float, int] | None = None
-        self._last_hb = 0.0
-        self._next_telemetry_usec = 0
         self._started = False
         self._arrivals: list[int] = []
         self._rx = bytearray(65536)
@@ -358,10 +168,7 @@ class HilServer:
         self.listener.listen(1)
         ctrl_addr = None
         if self.cfg.control_port is not None:
-            self.ctrl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.ctrl.setblocking(False)      # polled between ticks: an empty port costs one failed recvfrom
-            self.ctrl.bind((self.cfg.host, self.cfg.control_port))
-            ctrl_addr = self.ctrl.getsockname()
+            ctrl_addr = self.control.bind(self.cfg.host, self.cfg.control_port)
         return self.listener.getsockname(), ctrl_addr
 
     def start(self) -> None:
@@ -380,6 +187,17 @@ class HilServer:
         """Ask :meth:`run` to return at its next wake-up (signal handlers call this)."""
         self._stop = True
 
+    # -- what the control port reports
+    @property
+    def silent(self) -> bool:
+        """True while the watchdog holds the firmware silent (or nothing has connected yet)."""
+        return self._silent
+
+    @property
+    def hold_count(self) -> int:
+        """Holds entered so far."""
+        return self.stats.holds
+
     # -- logging
     def log(self, text: str, to_peers: bool = True, severity: int = 6) -> None:
         """Say something on stderr (prefixed ``sim:``) and, if asked, as STATUSTEXT to control peers."""
@@ -387,8 +205,8 @@ class HilServer:
             self._log_fn(text)
         elif not self.cfg.quiet:
             print(f"sim: {text}", file=sys.stderr, flush=True)
-        if to_peers and self.peers:
-            self._send_ctrl(self.m.MAVLink_statustext_message(severity, ("sim: " + text)[:50].encode()))
+        if to_peers:
+            self.control.say("sim: " + text, severity)
 
     def _tlog_write(self, frames: bytes) -> None:
         if self._tlog is None or self.stats.ticks % self.cfg.tlog_every:
@@ -507,7 +325,7 @@ class HilServer:
         if self._check_hold():
             return
         self._send_state()
-        self._telemetry()
+        self.control.telemetry()
 
     def _done(self) -> bool:
         if self.cfg.duration_s is not None and self.plant.time_usec >= usec(self.cfg.duration_s):
@@ -526,7 +344,7 @@ class HilServer:
             self.held = True
             self.stats.holds += 1
             self.log(f"held at t={t * 1e-6:.6f} s", to_peers=False)
-            self._announce()
+            self.control.announce()
         return due
 
     def hold_at(self, t_usec: int) -> None:
@@ -545,7 +363,7 @@ class HilServer:
         self.held = False
         self._rt_anchor = None
         self.log(f"released at t={self.plant.time_s:.6f} s", to_peers=False)
-        self._announce()
+        self.control.announce()
         if self._check_hold():
             return True
         self._send_state()
@@ -621,117 +439,6 @@ class HilServer:
             self.log(f"still no firmware ({where}) after {quiet:.0f} s, plant at t={self.plant.time_s:.3f} s",
                      severity=4)
 
-    # -- control port (runner / scenario side)
-    def _send_ctrl(self, msg, peer=None) -> None:
-        if self.ctrl is None:
-            return
-        buf = msg.pack(self.ctl_mav)
-        self.ctl_mav.seq = (self.ctl_mav.seq + 1) & 0xFF   # pack() alone leaves it (pymavlink counts in send())
-        for addr in ([peer] if peer else self.peers):
-            try:
-                self.ctrl.sendto(buf, addr)
-            except OSError:
-                pass
-
-    def _heartbeat_msg(self):
-        m = self.m
-        status = (m.MAV_STATE_STANDBY if self.held else m.MAV_STATE_CRITICAL if self._silent
-                  else m.MAV_STATE_ACTIVE)
-        return m.MAVLink_heartbeat_message(m.MAV_TYPE_GENERIC, m.MAV_AUTOPILOT_INVALID, 0,
-                                           self.stats.holds, status, 3)
-
-    def _state_msgs(self):
-        p = self.plant
-        pos, vel, _, _, lengths, folds = hilcodec.measurement_from_plant(
-            p.position_ned, p.velocity_ned, p.quaternion, p.omega_body, p.arm_lengths, p.fold_angles)
-        force, moment = p.disturbance()
-        return [self.m.MAVLink_prunefc_hil_state_message(p.time_usec, pos.tolist(), vel.tolist(),
-                                                         lengths.tolist(), folds.tolist()),
-                self.m.MAVLink_prunefc_hil_truth_message(p.time_usec, np.asarray(force, np.float32).tolist(),
-                                                         np.asarray(moment, np.float32).tolist())]
-
-    def _announce(self) -> None:
-        """Tell control peers the hold state and the plant time now."""
-        if not self.peers:
-            return
-        for msg in [self._heartbeat_msg()] + self._state_msgs():
-            self._send_ctrl(msg)
-
-    def _telemetry(self) -> None:
-        if self.peers and self.plant.time_usec >= self._next_telemetry_usec:
-            self._next_telemetry_usec = self.plant.time_usec + usec(self.cfg.telemetry_period_s)
-            data = self._state_datagram()
-            for addr in self.peers:
-                try:
-                    self.ctrl.sendto(data, addr)
-                except OSError:
-                    pass
-
-    def _state_datagram(self) -> bytes:
-        """:meth:`_state_msgs` as one datagram of two frames, packed with :mod:`prunefc.mavwire` (the periodic report).
-
-        Same bytes as packing :meth:`_state_msgs` with pymavlink (struct's float32 fields round as hilcodec
-        does), in the control link's own sequence; beyond float32 range it falls back to that path.
-        """
-        p, fr = self.plant, self._ctl_framer
-        fr.seq = self.ctl_mav.seq
-        x = p.state.tolist()
-        force, moment = p.disturbance()
-        try:
-            data = (self._ctl_state(p.time_usec, x[0:3], x[3:6], p.arm_lengths.tolist(), p.fold_angles.tolist())
-                    + self._ctl_truth(p.time_usec, force.tolist(), moment.tolist()))
-        except OverflowError:
-            return b"".join(msg.pack(self.ctl_mav) for msg in self._state_msgs())
-        self.ctl_mav.seq = fr.seq
-        return data
-
-    def _read_control(self) -> bool:
-        """Serve one datagram from the control port; False when there was none."""
-        try:
-            data, addr = self.ctrl.recvfrom(65536)
-        except OSError:
-            return False
-        if addr not in self.peers:
-            if len(self.peers) >= 8:
-                self.peers.pop(0)
-            self.peers.append(addr)
-            self._send_ctrl(self._heartbeat_msg(), addr)
-        try:
-            msgs = self.ctl_mav.parse_buffer(data) or []
-        except Exception:
-            return
-        for msg in msgs:
-            if msg.get_type() == "COMMAND_LONG":
-                self._on_command(msg, addr)
-        return True
-
-    def _ack(self, msg, result: int, addr) -> None:
-        self._send_ctrl(self.m.MAVLink_command_ack_message(msg.command, result, 0, 0,
-                                                           msg.get_srcSystem(), msg.get_srcComponent()), addr)
-
-    def _on_command(self, msg, addr) -> None:
-        m = self.m
-        if msg.command == m.MAV_CMD_DO_PAUSE_CONTINUE:
-            if msg.param1 == 1:                           # continue
-                self._ack(msg, m.MAV_RESULT_ACCEPTED if self.release() else m.MAV_RESULT_DENIED, addr)
-            elif msg.param1 == 0:                         # pause, at param2 seconds (NaN/<0: next tick)
-                t = msg.param2
-                if math.isfinite(t) and t >= 0 and usec(t) < self.plant.time_usec:
-                    self._ack(msg, m.MAV_RESULT_DENIED, addr)
-                    self.log(f"hold at {t:.3f} s refused: plant is already at {self.plant.time_s:.3f} s")
-                    return
-                self.hold_at(usec(t) if math.isfinite(t) and t >= 0 else -1)
-                self._ack(msg, m.MAV_RESULT_ACCEPTED, addr)
-            else:
-                self._ack(msg, m.MAV_RESULT_DENIED, addr)
-        elif msg.command == m.MAV_CMD_REQUEST_MESSAGE:
-            self._ack(msg, m.MAV_RESULT_ACCEPTED, addr)
-            self._send_ctrl(self._heartbeat_msg(), addr)
-            for s in self._state_msgs():
-                self._send_ctrl(s, addr)
-        else:
-            self._ack(msg, m.MAV_RESULT_UNSUPPORTED, addr)
-
     # -- main loop
     def run(self) -> int:
         """Serve until the duration is reached or :meth:`request_stop`; returns the exit status."""
@@ -749,23 +456,20 @@ class HilServer:
                         break
                 now = self.wall.monotonic()
                 rlist = [self.conn if self.conn is not None else self.listener]
-                if self.ctrl is not None:
-                    rlist.append(self.ctrl)
+                if self.control.sock is not None:
+                    rlist.append(self.control.sock)
                 ready, _, _ = select.select(rlist, [], [], self._next_wake(now))
                 for sock in ready:
                     if sock is self.listener:
                         self._accept()
                     elif sock is self.conn:
                         self._read_firmware()
-                    elif sock is self.ctrl:
-                        self._read_control()
+                    elif sock is self.control.sock:
+                        self.control.read()
                 now = self.wall.monotonic()
                 self._realtime_steps(now)
                 self._watchdog(now)
-                if now - self._last_hb >= 1.0:
-                    self._last_hb = now
-                    if self.peers:
-                        self._send_ctrl(self._heartbeat_msg())
+                self.control.heartbeat_if_due(now)
         finally:
             self.stats.wall_s = self.wall.monotonic() - wall0
             self.close()
@@ -809,24 +513,19 @@ class HilServer:
 
     def _poll_control(self) -> None:
         """Serve the control port without blocking, and the 1 Hz peer heartbeat."""
-        if self.ctrl is not None:
-            while self._read_control():
-                pass
-        now = self.wall.monotonic()
-        if now - self._last_hb >= 1.0:
-            self._last_hb = now
-            if self.peers:
-                self._send_ctrl(self._heartbeat_msg())
+        self.control.drain()
+        self.control.heartbeat_if_due(self.wall.monotonic())
 
     def close(self) -> None:
         """Close sockets and the tlog."""
-        for s in (self.conn, self.listener, self.ctrl):
+        for s in (self.conn, self.listener):
             if s is not None:
                 try:
                     s.close()
                 except OSError:
                     pass
-        self.conn = self.listener = self.ctrl = None
+        self.conn = self.listener = None
+        self.control.close()
         if self._tlog is not None:
             self._tlog.close()
             self._tlog = None

@@ -1,27 +1,11 @@
 """The world around the plant: wind, gusts, pruning contacts, start state and hold points.
 
 A world is data (a TOML file, or CLI options) that the HIL server applies to
-the plant at fixed plant times, so a run is reproducible tick for tick.  The
-file format is a subset of the scenario files in ``prunefc/scenarios``, so a
-scenario file can be given to ``prunefc sim --world`` as it is::
-
-    seed = 14
-    [initial]
-    position_ned = [0.0, 0.0, -3.0]
-    hover = true                       # start hovering (rotors at hover speed)
-    [wind]
-    steady_ned = [-3.0, 3.0, 0.0]      # m/s
-    w20 = 5.0                          # Dryden intensity (m/s at 20 ft); 0 = none
-    [[gusts]]                          # 1-cosine discrete gust added to the steady wind
-    t = 12.0                           # s, start
-    duration = 2.0                     # s
-    peak_ned = [4.0, 0.0, 0.0]         # m/s at mid-gust
-    [[contacts]]
-    t_start = 3.0
-    t_end = 3.6
-    force_body = [-20.0, 0.0, -20.0]   # N, body FRD
-    point_body = [1.0, 0.0, 0.0]       # m
-    hold_at = [10.0]                   # s: the plant holds here until released
+the plant at fixed plant times, so a run is reproducible tick for tick.  A
+world file is the world part of a scenario file (``[initial]``, ``[wind]``,
+``[[gusts]]``, ``[[contacts]]``, ``hold_at``, ``seed``; keys and rules in
+:mod:`prunefc.scenario`, which reads both), so a scenario file can be given to
+``prunefc sim --world`` as it is.
 
 ``[[events]]`` (setpoints a GCS sends) are not the world's business; with
 ``hold_at_events`` their times become hold points instead, so a runner can
@@ -35,7 +19,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import tomllib
+
+from prunefc import scenario
 
 
 def usec(t_s: float) -> int:
@@ -88,43 +73,22 @@ class World:
     @classmethod
     def from_file(cls, path: str | Path, hold_at_events: bool = False) -> "World":
         """Read a world (or scenario) TOML file; raises ValueError naming the file and key on bad input."""
-        path = Path(path)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"{path}: cannot read world file: {exc}") from exc
-        return cls.from_dict(raw, where=str(path), hold_at_events=hold_at_events)
+        return cls.from_spec(scenario.load_world(path), hold_at_events=hold_at_events)
 
     @classmethod
     def from_dict(cls, raw: dict[str, Any], where: str = "world", hold_at_events: bool = False) -> "World":
-        """Build from the parsed TOML table (see the module docstring for the keys)."""
-        w = cls()
-        initial = raw.get("initial", {})
-        if "position_ned" in initial:
-            w.position_ned = _vec(initial["position_ned"], 3, f"{where}: initial.position_ned")
-        w.hover = bool(initial.get("hover", False))
-        wind = raw.get("wind", {})
-        if "steady_ned" in wind:
-            w.steady_ned = _vec(wind["steady_ned"], 3, f"{where}: wind.steady_ned")
-        w.w20 = _finite(wind.get("w20", 0.0), f"{where}: wind.w20", lo=0.0)
-        for i, g in enumerate(raw.get("gusts", [])):
-            at = f"{where}: gusts[{i}]"
-            w.gusts.append(Gust(_finite(g.get("t"), f"{at}.t", lo=0.0),
-                                _finite(g.get("duration"), f"{at}.duration", lo=1e-3),
-                                _vec(g.get("peak_ned"), 3, f"{at}.peak_ned")))
-        for i, c in enumerate(raw.get("contacts", [])):
-            at = f"{where}: contacts[{i}]"
-            w.contacts.append(ContactEvent(_finite(c.get("t_start"), f"{at}.t_start", lo=0.0),
-                                           _finite(c.get("t_end"), f"{at}.t_end", lo=0.0),
-                                           _vec(c.get("force_body"), 3, f"{at}.force_body"),
-                                           _vec(c.get("point_body", [0.0, 0.0, 0.0]), 3, f"{at}.point_body")))
-        for i, t in enumerate(raw.get("hold_at", [])):
-            w.hold_at.append(_finite(t, f"{where}: hold_at[{i}]", lo=0.0))
-        if hold_at_events:
-            w.hold_at += [_finite(e.get("t"), f"{where}: events.t", lo=0.0) for e in raw.get("events", [])]
-        if "seed" in raw:
-            w.seed = int(raw["seed"])
-        return w
+        """Build from the parsed TOML table (keys as in :mod:`prunefc.scenario`); ``where`` prefixes errors."""
+        return cls.from_spec(scenario.parse_world(raw, where), hold_at_events=hold_at_events)
+
+    @classmethod
+    def from_spec(cls, spec: scenario.WorldSpec, hold_at_events: bool = False) -> "World":
+        """The world a file's world part describes; with ``hold_at_events`` its event times are hold points too."""
+        return cls(position_ned=spec.initial_position_ned, hover=spec.initial_hover,
+                   steady_ned=spec.wind_steady_ned, w20=spec.wind_w20,
+                   gusts=[Gust(g.t, g.duration, g.peak_ned) for g in spec.gusts],
+                   contacts=[ContactEvent(c.t_start, c.t_end, c.force_body, c.point_body) for c in spec.contacts],
+                   hold_at=list(spec.hold_at) + (list(spec.event_times) if hold_at_events else []),
+                   seed=spec.seed)
 
     # -- applying
     def start(self, plant) -> None:
@@ -166,18 +130,6 @@ class WorldClock:
         if active or self._gusting:
             plant.set_wind(tuple(np.asarray(self.world.steady_ned) + extra), self.world.w20)
         self._gusting = active
-
-
-def _finite(value: Any, where: str, lo: float = -math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < lo:
-        raise ValueError(f"{where} must be a finite number >= {lo}, got {value!r}")
-    return float(value)
-
-
-def _vec(value: Any, n: int, where: str) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f"{where} must be a list of {n} numbers, got {value!r}")
-    return tuple(_finite(v, where) for v in value)
 
 
 def parse_floats(text: str, n_min: int, n_max: int, what: str) -> list[float]:

@@ -22,6 +22,7 @@ from prunefc.airframe import load_airframe
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Framer, Layout, Scanner
 from prunefc.tlog import TlogWriter, read_records, read_tlog
+from prunefc.wallclock import SYSTEM, ManualClock
 from sim_bridge.hil import HilConfig, HilServer, make_plant
 from sim_bridge.plant import Plant
 from sim_bridge.world import Gust, World, WorldClock
@@ -142,11 +143,11 @@ class Client:
 def server():
     servers = []
 
-    def start(world=None, **cfg):
+    def start(world=None, wall=SYSTEM, **cfg):
         plant = make_plant("paper", "c", 0)
         cfg.setdefault("port", 0)
         cfg.setdefault("control_port", 0)
-        s = HilServer(plant, world or World(), HilConfig(**cfg), log=lambda text: s.lines.append(text))
+        s = HilServer(plant, world or World(), HilConfig(**cfg), log=lambda text: s.lines.append(text), wall=wall)
         s.lines = []
         s.bind()
         s.thread = threading.Thread(target=s.run, daemon=True)
@@ -206,7 +207,7 @@ def test_hold_at_event_stops_before_sending_that_tick_and_resumes_on_command(ser
     s = server(World(hold_at=[0.010]))
     c = Client(s.listener.getsockname()[1])
     try:
-        with SimControl("127.0.0.1", s.ctrl.getsockname()[1]) as sim:
+        with SimControl("127.0.0.1", s.control.sock.getsockname()[1]) as sim:
             for k in range(10):
                 st = c.state()
                 c.send(st[24404][0], *_commands(k))
@@ -297,6 +298,24 @@ def test_world_file_reads_scenario_files(tmp_path):
     bad.write_text("[wind]\nw20 = -1\n")
     with pytest.raises(ValueError, match="w20"):
         World.from_file(bad)
+
+
+def test_world_and_scenario_read_a_file_with_the_same_parser(tmp_path):
+    """A scenario's world part is what ``load_scenario`` sees; a world file needs no duration."""
+    from prunefc.scenario import SCENARIO_DIR, load_scenario
+    for name in ("pruning-force", "wind-4"):
+        scn = load_scenario(name)
+        w = World.from_file(SCENARIO_DIR / f"{name}.toml")
+        assert (w.position_ned, w.hover, w.steady_ned, w.w20) == (scn.initial_position_ned, scn.initial_hover,
+                                                                  scn.wind_steady_ned, scn.wind_w20)
+        assert [(c.t_start, c.t_end, c.force_body, c.point_body) for c in w.contacts] == \
+            [(c.t_start, c.t_end, c.force_body, c.point_body) for c in scn.contacts]
+    path = tmp_path / "world.toml"
+    path.write_text("seed = 3\nhold_at = [0.5]\n[[gusts]]\nt = 1.0\nduration = 0.5\npeak_ned = [1, 0, 0]\n"
+                    "[[contacts]]\nt_start = 1\nt_end = 2\nforce_body = [0, 0, -5]\n")
+    w = World.from_file(path)
+    assert w.seed == 3 and w.hold_ticks() == [500_000] and w.gusts == [Gust(1.0, 0.5, (1.0, 0.0, 0.0))]
+    assert w.contacts[0].point_body == (0.0, 0.0, 0.0)              # the body origin when left out
 
 
 # ---------------------------------------------------------------------------------------------- tlog
@@ -411,13 +430,14 @@ def test_control_port_state_report_is_pymavlinks_bytes():
         srv.plant.reset(position_ned=rng.normal(0, 50, 3), on_ground=False, quaternion=q / np.linalg.norm(q),
                         velocity_ned=rng.normal(0, 5, 3), fold_angles=rng.uniform(AF.fold_min, AF.fold_max, 4))
         srv.plant.step(rng.uniform(0, AF.speed_max, 4), [0.2] * 4, [0.0] * 4)
-        srv.ctl_mav.seq = ref.seq = (250 + trial) % 256          # across the wrap of the sequence
+        report = srv.control.report
+        report.mav.seq = ref.seq = (250 + trial) % 256            # across the wrap of the sequence
         want = b""
-        for msg in srv._state_msgs():
+        for msg in report.messages(srv.plant):
             want += msg.pack(ref)
             ref.seq = (ref.seq + 1) % 256                          # as pymavlink's send() counts
-        assert srv._state_datagram() == want
-        assert srv.ctl_mav.seq == (252 + trial) % 256
+        assert report.datagram(srv.plant) == want
+        assert srv.control.mav.seq == (252 + trial) % 256
 
 
 def test_rotor_decoding_equals_hilcodec_bit_for_bit():
@@ -433,25 +453,38 @@ def test_rotor_decoding_equals_hilcodec_bit_for_bit():
         assert np.array_equal(got.view(np.int64), want.view(np.int64)), c32
 
 
+def _wait(cond, what: str, timeout: float = 60.0) -> None:
+    """Wait for ``cond()`` (the server runs in its own thread); the deadline is for a machine far slower than any seen."""
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, f"timed out waiting for {what}"
+        time.sleep(0.001)
+
+
 def test_realtime_mode_holds_the_latest_commands_and_stops_at_a_hold(server):
-    """Real time (here 5x): the plant steps on its own, one state per plant millisecond, with the last commands."""
-    # 5x, not faster: the plant runs with zero commands until the client's first answer lands, and on a
-    # loaded machine that took 5+ ms of wall time (0.1 s of plant time at 20x: too little climb left)
+    """Real time (here 5x): the plant steps on its own wall clock, one state per plant millisecond, with the
+    last commands held. The wall clock is a ManualClock moved by the test, so how far the plant gets does
+    not depend on how fast this machine is."""
+    wall = ManualClock()
     s = server(World(position_ned=(0.0, 0.0, -20.0), hover=True, hold_at=[0.3]), lockstep=False, speed=5.0,
-               watchdog_s=30.0)
+               watchdog_s=30.0, wall=wall)
     c = Client(s.listener.getsockname()[1])
     try:
         st = c.state()
         t_first = st[24404][0]
         assert t_first == 0, "the real-time clock starts when the firmware connects"
         c.send(t_first, [AF.hover_speed * 1.1] * 4, [0.2] * 4, [0.3, 0.0, 0.0, 0.0], lockstep=False)
+        _wait(lambda: s.stats.frames_in >= 2, "the command to arrive")
+        _wait(lambda: s._rt_anchor is not None, "the real-time anchor")
+        # 2 ms of wall time = 10 plant steps at 5x; each batch is stepped before the next is given
+        # (more than 100 steps behind at once counts as an overloaded machine and re-anchors)
+        for k in range(1, 40):
+            wall.advance(0.002)
+            _wait(lambda: s.held or s.plant.time_usec >= min(300_000, 10_000 * k - 1000), "the plant to step")
+        _wait(lambda: s.held, "the hold at 0.3 s")
         times = [t_first]
-        while True:
-            try:
-                st = c.state(timeout=2.0)
-            except (socket.timeout, TimeoutError):
-                break
-            times.append(st[24404][0])
+        while times[-1] < 299_000:
+            times.append(c.state()[24404][0])
         assert times[-1] == 299_000 and s.plant.time_usec == 300_000, "stopped exactly at the hold"
         assert np.all(np.diff(times) == 1000), "one state per plant millisecond, none skipped or repeated"
         assert s.stats.ticks == 300 - t_first // 1000
