@@ -17,7 +17,9 @@ from typing import Any
 from prunefc.dialect import mavlink
 from prunefc.wallclock import SYSTEM, WallClock
 
-from .client import GcsError, StatusTextAssembler, wait_on_condition
+from .errors import GcsError
+from .statustext import StatusTextAssembler
+from .waiting import wait_on_condition
 
 _m = mavlink()
 
