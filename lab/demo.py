@@ -57,7 +57,7 @@ def fly(out: Path, say=print, wall: WallClock = SYSTEM) -> dict:
     """Fly the mission; returns the summary dictionary."""
     from gcs import Vehicle
 
-    from .up import Stack, StackConfig
+    from .launcher import Stack, StackConfig
 
     out.mkdir(parents=True, exist_ok=True)
     samples: dict = {"pos": [], "arm": [], "load": [], "timing": None}

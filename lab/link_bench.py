@@ -135,7 +135,7 @@ def lockstep_run(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
     from gcs import Vehicle
     from gcs.sim import SimControl
 
-    from .up import Stack, StackConfig
+    from .launcher import Stack, StackConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         with Stack(StackConfig(lockstep=True, quiet=True, log_dir=tmp)) as st, \
@@ -163,7 +163,7 @@ def realtime_jitter(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float
     """The 1 kHz control task at 1x real time, seen at the plant, plus the firmware's own deadline count."""
     from gcs import Vehicle
 
-    from .up import Stack, StackConfig
+    from .launcher import Stack, StackConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         arrivals = Path(tmp) / "arrivals.npy"

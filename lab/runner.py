@@ -27,6 +27,8 @@ from prunefc.scenario import Scenario, load_scenario
 from prunefc.wallclock import SYSTEM, WallClock
 
 from . import metrics as M
+from .schedule import hover_thrust, loop_schedule  # noqa: F401 - hover_thrust: still runner's public name
+from .transport import TransportUnavailable
 
 CONTROLLERS = ("adrc", "pid", "lqr")
 KERNELS = ("float32", "fixed")
@@ -40,10 +42,6 @@ SETTLING_BAND = 0.02
 ESO_MIN_STD = 0.01
 #: length of the quiet window before an event whose mean attitude is the "undisturbed" attitude
 PRE_EVENT_WINDOW_S = 1.0
-
-
-class TransportUnavailable(RuntimeError):
-    """The MAVLink lockstep transport cannot run here (a process or mechanism it needs is missing)."""
 
 
 @dataclass
@@ -86,43 +84,8 @@ def _finite_or_none(v):
 
 
 # ---------------------------------------------------------------- scenario -> loop schedule
-def hover_thrust(af: Airframe, roll: float, pitch: float) -> float:
-    """Collective thrust (N) that holds altitude at a tilt: m g / (cos roll cos pitch)."""
-    return af.total_mass * af.g / (math.cos(roll) * math.cos(pitch))
-
-
-def loop_schedule(scn: Scenario, af: Airframe) -> list[tuple]:
-    """The scenario's events as :mod:`lab.loop` schedule entries ``(t, kind, args)``.
-
-    Attitude events with ``thrust_n = 0`` get the tilt-compensated hover thrust.
-    Deform events name 1-based arms and may leave length or fold unchanged
-    (None): the runner tracks the commanded arm state through the schedule to
-    fill the unchanged value in, and sends one command per arm (all four at
-    once as ``None``, the FlightCore's "every arm" form, so the guard checks
-    the symmetric path and not a lopsided intermediate).
-    """
-    lengths = [af.arm_length_nominal] * 4
-    folds = [0.0] * 4
-    out: list[tuple] = []
-    for e in scn.events:
-        if e.kind == "position":
-            out.append((e.t, "position", (*e.position_ned, e.yaw)))
-        elif e.kind == "attitude":
-            thrust = e.thrust_n if e.thrust_n > 0.0 else hover_thrust(af, e.roll, e.pitch)
-            out.append((e.t, "attitude", (e.roll, e.pitch, e.yaw, thrust)))
-        else:
-            idx = [a - 1 for a in e.arms]
-            for i in idx:
-                if e.length is not None:
-                    lengths[i] = e.length
-                if e.fold is not None:
-                    folds[i] = e.fold
-            if sorted(idx) == [0, 1, 2, 3] and len(set(lengths)) == 1 and len(set(folds)) == 1:
-                out.append((e.t, "deform", (None, lengths[0], folds[0])))
-            else:
-                out.extend((e.t, "deform", (i, lengths[i], folds[i])) for i in idx)
-    return out
-
+# hover_thrust and loop_schedule live in lab.schedule (the MAVLink transport flies the same
+# schedule without importing this module); they stay importable from here.
 
 def duration_of(scn: Scenario, quick: bool) -> float:
     """Run length: the scenario's ``quick_duration_s`` under ``--quick``, else ``duration_s``."""

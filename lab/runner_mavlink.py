@@ -1,7 +1,8 @@
 """The MAVLink lockstep transport of the scenario runner: real firmware and sim processes.
 
 ``prunefc sim`` (the plant behind its HIL server) and ``prunefc firmware`` run as
-separate processes in lockstep; this module is the ground station.  Every
+separate processes in lockstep, started, watched and stopped by the one
+launcher, :class:`lab.launcher.Stack`; this module is the ground station.  Every
 scheduled command is issued with the gcs library while the plant **holds** at
 the command's tick (sim_bridge/hil.py "hold-at-event"): the firmware is then
 waiting for the state of that tick, so a command it has acknowledged takes
@@ -35,9 +36,7 @@ from __future__ import annotations
 
 import math
 import shutil
-import socket
 import subprocess
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +49,9 @@ from prunefc.scenario import Scenario
 from prunefc.wallclock import SYSTEM, WallClock
 
 from . import loop
+from .launcher import Stack, StackConfig, StackError
+from .schedule import loop_schedule
+from .transport import TransportUnavailable
 
 #: the commands scheduled at t = 0 are issued here (the firmware needs one plant state to arm)
 FIRST_COMMAND_T = 0.001
@@ -69,20 +71,11 @@ class MavTrajectory(loop.Trajectory):
     eso_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
-def _free_port(kind: int) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def command_plan(scn: Scenario, af: Airframe) -> list[tuple[float, list[tuple]]]:
     """The hold times and, at each, the loop-schedule entries to issue there (arm first).
 
-    Entries are :func:`lab.runner.loop_schedule`'s; those at t < 1 ms move to 1 ms.
+    Entries are :func:`lab.schedule.loop_schedule`'s; those at t < 1 ms move to 1 ms.
     """
-    from .runner import loop_schedule
     # a hovering start arms in the air: ARM with param2 = 21196 (force), as PX4 has it
     plan: dict[float, list[tuple]] = {FIRST_COMMAND_T: [(FIRST_COMMAND_T, "arm", (bool(scn.initial_hover),))]}
     for t, kind, args in loop_schedule(scn, af):
@@ -126,83 +119,52 @@ def attitude_as_received(af: Airframe, roll: float, pitch: float, yaw: float, th
     return (r, p, y, float(np.float32(thrust_fraction(af, thrust_n))) * 4.0 * af.kf * af.speed_max ** 2)
 
 
-class _Procs:
-    """The sim and firmware processes of one run (started here, ended here by their pids)."""
-
-    def __init__(self, workdir: Path):
-        self.workdir = workdir
-        self.procs: list[tuple[str, subprocess.Popen]] = []
-
-    def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        out = open(self.workdir / f"{name}.log", "wb")
-        p = subprocess.Popen([sys.executable, *args], stdout=out, stderr=subprocess.STDOUT,
-                             cwd=str(Path(__file__).resolve().parents[1]))
-        self.procs.append((name, p))
-        return p
-
-    def log(self, name: str) -> str:
-        path = self.workdir / f"{name}.log"
-        return path.read_text(errors="replace")[-2000:] if path.exists() else ""
-
-    def stop(self) -> None:
-        for _, p in reversed(self.procs):
-            if p.poll() is None:
-                p.terminate()
-        for _, p in self.procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-
-
-class StartFailure(RuntimeError):
-    """The sim did not come up (e.g. a free port taken by someone else in between): worth one retry."""
-
-
 def run(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params=None,
-        keep_dir: str | None = None, attempts: int = 2):
-    """Fly ``scn`` through the processes; returns ``(trajectory, wall_s, deadline_misses, notes)``."""
-    for attempt in range(attempts):
-        try:
-            return _run_once(scn, af, controller, kernels, duration, params, keep_dir)
-        except StartFailure:
-            if attempt == attempts - 1:
-                raise
-    raise AssertionError("unreachable")
+        keep_dir: str | None = None, wall: WallClock = SYSTEM):
+    """Fly ``scn`` through the processes; returns ``(trajectory, wall_s, deadline_misses, notes)``.
+
+    ``keep_dir``: copy the run's folder there (the sim's tlog, both processes' logs, the parameter store).
+    """
+    plan = command_plan(scn, af)
+    work = Path(tempfile.mkdtemp(prefix="prunefc-mav-"))
+    try:
+        telemetry, elapsed, notes = _fly(scn, af, controller, kernels, duration, params, plan, work, wall)
+        traj = _from_logs(work / "sim.tlog", telemetry, scn, af, plan, duration, controller, kernels)
+    finally:
+        if keep_dir:
+            shutil.copytree(work, keep_dir, dirs_exist_ok=True)
+        shutil.rmtree(work, ignore_errors=True)
+    misses = max((t.deadline_misses for t in telemetry["timing"] if t.task_id == 0), default=0)
+    return traj, elapsed, int(misses), notes
 
 
-def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params,
-              keep_dir: str | None, wall: WallClock = SYSTEM):
+def _fly(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params, plan,
+         work: Path, wall: WallClock) -> tuple[dict[str, list], float, list[str]]:
+    """Start the processes, issue ``plan`` at its holds, wait for the sim's end; the GCS telemetry, wall s, notes."""
     from gcs.client import GcsError, Vehicle
     from gcs.sim import SimControl
 
-    from .runner import TransportUnavailable
     m = _mavlink()
-    work = Path(tempfile.mkdtemp(prefix="prunefc-mav-"))
-    hil, ctl = _free_port(socket.SOCK_STREAM), _free_port(socket.SOCK_DGRAM)
-    api, gcs_port, vport = (_free_port(socket.SOCK_DGRAM) for _ in range(3))
-    plan = command_plan(scn, af)
-    sim_args = ["-m", "sim_bridge", "--port", str(hil), "--control-port", str(ctl), "--world", scn.source,
-                "--seed", str(scn.seed), "--duration", f"{duration:.6f}", "--tlog", str(work / "sim.tlog"),
-                "--quiet", "--watchdog", "30"]
+    sim_args = ["--world", scn.source, "--seed", str(scn.seed), "--duration", f"{duration:.6f}",
+                "--watchdog", "30"]
     for t, _ in plan:
         sim_args += ["--hold-at", f"{t:.6f}"]
-    fw_args = ["-m", "firmware_py", "--hil", f"127.0.0.1:{hil}", "--api-port", str(api), "--api-remote",
-               f"127.0.0.1:{vport}", "--gcs-port", str(gcs_port), "--gcs-remote", "none", "--controller",
-               controller, "--kernels", kernels, "--param-file", str(work / "params.txt"), "--quiet"]
-    procs = _Procs(work)
     telemetry: dict[str, list] = {"eso": [], "att": [], "timing": []}
     notes: list[str] = []
-    v = sc = None
+    v = sc = stack = None
     t0 = wall.perf_counter()
     try:
-        sim = procs.start("sim", sim_args)
-        _wait_port(hil, sim, procs)
-        procs.start("firmware", fw_args)
-        v = Vehicle(f"udpin:127.0.0.1:{vport}", timeout=START_TIMEOUT_S)
+        # the ground station binds first, on a port of its own choosing (no free-port race), and the
+        # firmware's API link sends there; the sim binds port 0 too and names its ports in its ready line
+        v = Vehicle("udpin:127.0.0.1:0", timeout=START_TIMEOUT_S)
         v.add_listener(lambda msg: _capture(msg, telemetry))
-        sc = SimControl(port=ctl, timeout=START_TIMEOUT_S)
+        station_port = v.conn.port.getsockname()[1]
+        stack = Stack(StackConfig(
+            lockstep=True, gcs_remote="none", api_remote=f"127.0.0.1:{station_port}",
+            param_file=str(work / "params.txt"), sim_tlog=str(work / "sim.tlog"), sim_args=sim_args,
+            fw_args=["--controller", controller, "--kernels", kernels], log_dir=str(work), quiet=True))
+        stack.start(timeout=START_TIMEOUT_S)
+        sc = SimControl(*stack.control_addr, timeout=START_TIMEOUT_S)
         v.wait_heartbeat(START_TIMEOUT_S)
         first = True
         for t_hold, entries in plan:
@@ -228,46 +190,26 @@ def _run_once(scn: Scenario, af: Airframe, controller: str, kernels: str, durati
                             f"even when forced ({exc}); run it with --inprocess") from None
                     notes.append(f"t={t_hold:g} s {kind} {args} refused: {exc}")
             sc.resume()
-        if sim.wait(timeout=RUN_TIMEOUT_S) != 0:
-            raise RuntimeError(f"sim exited with {sim.returncode}: {procs.log('sim')}")
+        if stack.sim.wait(timeout=RUN_TIMEOUT_S) != 0:
+            raise RuntimeError(f"sim exited with {stack.sim.returncode}: {stack.log_tail('sim')}")
         elapsed = wall.perf_counter() - t0
         wall.sleep(0.05)   # the last telemetry datagrams
-    except StartFailure:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
-    except (GcsError, subprocess.TimeoutExpired) as exc:
-        raise RuntimeError(f"MAVLink run of {scn.name} failed: {exc}\n--- sim:\n{procs.log('sim')}\n"
-                           f"--- firmware:\n{procs.log('firmware')}") from exc
+    except (StackError, GcsError, subprocess.TimeoutExpired) as exc:
+        logs = "" if stack is None else (f"\n--- sim:\n{stack.log_tail('sim')}\n"
+                                         f"--- firmware:\n{stack.log_tail('firmware')}")
+        raise RuntimeError(f"MAVLink run of {scn.name} failed: {exc}{logs}") from exc
     finally:
         for h in (v, sc):
             if h is not None:
                 h.close()
-        procs.stop()
-    try:
-        traj = _from_logs(work / "sim.tlog", telemetry, scn, af, plan, duration, controller, kernels)
-    finally:
-        if keep_dir:
-            shutil.copytree(work, keep_dir, dirs_exist_ok=True)
-        shutil.rmtree(work, ignore_errors=True)
-    misses = max((t.deadline_misses for t in telemetry["timing"] if t.task_id == 0), default=0)
-    return traj, elapsed, int(misses), notes
+        if stack is not None:
+            stack.stop()
+    return telemetry, elapsed, notes
 
 
 def _mavlink():
     from prunefc.dialect import mavlink
     return mavlink()
-
-
-def _wait_port(port: int, proc: subprocess.Popen, procs: _Procs, wall: WallClock = SYSTEM) -> None:
-    deadline = wall.monotonic() + START_TIMEOUT_S
-    while wall.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise StartFailure(f"sim exited at start: {procs.log('sim')}")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        wall.sleep(0.05)
-    raise StartFailure("sim did not open its HIL port")
 
 
 def _capture(msg, telemetry: dict) -> None:

@@ -3,15 +3,25 @@
 This module is side-effect free and imports nothing from ``sim_bridge`` or
 ``firmware_py``: both of them read the same file through it, so the model the
 firmware carries and the truth the plant simulates start from one source.
+
+Besides the file's values it holds the vehicle's rigid parts (eq. 7) and the
+fuselage inertia the file implies (:func:`body_inertia`): a file whose
+``nominal_inertia`` leaves no positive inertia for the fuselage is refused at
+load, so the check needs them here.  :mod:`prunefc.massprops` sums the same
+parts for any arm state; it imports this module, never the other way round.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomllib
+
+from .geometry import arm_azimuths
 
 AIRFRAME_DIR = Path(__file__).with_name("airframes")
 
@@ -190,7 +200,6 @@ def load_airframe(name_or_path: str | Path = "paper") -> Airframe:
     _check_consistency(af, path)
     # the fuselage inertia is back-solved from nominal_inertia: refuse a file that makes it
     # non-positive now, at load, rather than at the first mass-property evaluation
-    from .massprops import body_inertia
     body_inertia(af)
     return af
 
@@ -213,3 +222,81 @@ def _check_consistency(af: Airframe, path: Path) -> None:
 def airframe_fields() -> list[str]:
     """Names of the numeric attributes of :class:`Airframe` (for tables and C structs)."""
     return [f.name for f in fields(Airframe) if f.name not in ("name", "source", "extra")]
+
+
+# ---------------------------------------------------------------- rigid parts and the fuselage inertia
+# Reconciliations with the paper (docs/model.md):
+# - each arm is a cuboid of the *current* telescopic length l_i with its centre at l_i / 2 along
+#   the arm; motor and rotor sit at the rotor point L_i (eq. 13); the telescopic servo is fixed
+#   at elo_offset along the arm;
+# - eq. 8 rotates the part inertias by delta_i only; the part's long axis is along the arm, whose
+#   azimuth is that of L_i, so we rotate by that azimuth;
+# - eq. 10's parallel-axis term is printed - m (r - r_CoG)^2; the theorem is
+#   + m (|d|^2 E - d d^T), which is what is used;
+# - the fuselage's own inertia is back-solved so the total at the nominal configuration equals
+#   Table 2 (nominal_inertia).
+
+def _cuboid(m: float, length: float, width: float, height: float) -> np.ndarray:
+    """Inertia of a cuboid about its centre, long side along x (eq. 7)."""
+    return m / 12.0 * np.diag([width**2 + height**2, height**2 + length**2, width**2 + length**2])
+
+
+def _cylinder(m: float, r: float, h: float) -> np.ndarray:
+    """Inertia of a cylinder about its centre, axis along z (eq. 7)."""
+    return m / 12.0 * np.diag([3 * r**2 + h**2, 3 * r**2 + h**2, 6 * r**2])
+
+
+def _rz(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def arm_parts(af: Airframe, lengths: np.ndarray, folds: np.ndarray) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """The arm assemblies' parts at one arm state: ``(mass, centre, inertia about its own centre)`` each.
+
+    Four parts per arm (arm cuboid, motor, rotor, telescopic servo), body frame,
+    from the arm lengths (m) and fold angles (rad), four of each.
+    """
+    az = arm_azimuths(folds)
+    parts = []
+    motor_i = _cylinder(af.motor_mass, af.motor_radius, af.motor_height)
+    rotor_i = _cylinder(af.rotor_mass, af.rotor_radius, af.rotor_height)
+    lx, wx, hx = af.elo_size
+    for i in range(4):
+        e = np.array([np.cos(az[i]), np.sin(az[i]), 0.0])
+        rot = _rz(az[i])
+        parts.append((af.arm_mass, e * lengths[i] / 2.0,
+                      rot @ _cuboid(af.arm_mass, lengths[i], af.arm_width, af.arm_height) @ rot.T))
+        parts.append((af.motor_mass, e * lengths[i], motor_i))
+        parts.append((af.rotor_mass, e * lengths[i], rotor_i))
+        parts.append((af.elo_mass, e * af.elo_offset, rot @ _cuboid(af.elo_mass, lx, wx, hx) @ rot.T))
+    return parts
+
+
+def inertia_about(cog: np.ndarray, parts) -> np.ndarray:
+    """The parts' inertias summed about ``cog`` with the parallel-axis theorem (eq. 10, reconciled)."""
+    total = np.zeros((3, 3))
+    for m, r, inertia in parts:
+        d = r - cog
+        total += inertia + m * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    return total
+
+
+@lru_cache(maxsize=16)
+def body_inertia(af: Airframe) -> np.ndarray:
+    """The fuselage's own inertia about its CoG, back-solved from ``nominal_inertia`` (read-only array).
+
+    Raises :class:`AirframeError` if the arms alone already exceed the nominal
+    total (the file then asks for a negative fuselage inertia).
+    """
+    arm_state = arm_parts(af, np.full(4, af.arm_length_nominal), np.zeros(4))
+    body_cog = np.asarray(af.body_cog, dtype=float)
+    cog = (af.body_mass * body_cog + sum(m * r for m, r, _ in arm_state)) / af.total_mass
+    d = body_cog - cog
+    body_shift = af.body_mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+    own = np.diag(af.nominal_inertia) - inertia_about(cog, arm_state) - body_shift
+    if np.any(np.linalg.eigvalsh(own) <= 0.0):
+        raise AirframeError(f"{af.source}: [body] nominal_inertia {af.nominal_inertia} is smaller than "
+                            "the arms' own contribution; the fuselage inertia would not be positive")
+    own.setflags(write=False)
+    return own

@@ -22,17 +22,9 @@ import numpy as np
 from prunefc import hilcodec
 from prunefc.airframe import load_airframe
 from prunefc.dialect import mavlink
+from prunefc.ports import free_port  # noqa: F401 - the socket tests take it from here
 
 m = mavlink()
-
-
-def free_port(kind=socket.SOCK_DGRAM) -> int:
-    """A port the OS says is free now on 127.0.0.1."""
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def core_controller() -> str:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from lab.up import Stack, StackConfig
+from lab.launcher import Stack, StackConfig
 
 
 @contextlib.contextmanager

@@ -18,8 +18,8 @@ import pytest
 from support.stack import needs_firmware, running_stack
 
 from gcs import Vehicle
-from lab.up import free_port
 from prunefc.dialect import mavlink
+from prunefc.ports import free_port
 
 m = mavlink()
 
@@ -62,10 +62,10 @@ def test_signed_firmware_process_killed_and_restarted_keeps_a_monotonic_stream(t
     import hashlib
     import struct
 
-    from test_firmware_support import FakePlant, Gcs, start_firmware, stop_firmware
-    from test_firmware_support import free_port as free_udp
+    from support.fakes import FakePlant, Gcs, start_firmware, stop_firmware
 
     from firmware_py.links import SigningTimestampStore
+    from prunefc.ports import free_port as free_udp
 
     key = hashlib.sha256(b"process signing").digest()
     keyfile = tmp_path / "key.hex"

@@ -137,6 +137,28 @@ def _colocated(st) -> bool:
     return len(a) == 1 and a == b
 
 
+def test_a_picked_port_taken_before_the_firmware_binds_it_is_picked_again(tmp_path, monkeypatch):
+    """The launcher's free-port retry: the first port it picks is already held (as when another process
+    takes it between the pick and the firmware's bind); the firmware exits, and the launcher starts it
+    again on new ports. A port given explicitly is tried once, and the failure names the firmware."""
+    import socket
+
+    from lab import launcher
+    from prunefc.ports import free_port
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
+        held.bind(("127.0.0.1", 0))
+        taken = held.getsockname()[1]
+        picks = iter([taken])
+        monkeypatch.setattr(launcher, "free_port", lambda: next(picks, 0) or free_port())
+        with running_stack(tmp_path / "retry") as st:
+            assert taken not in (st.gcs_port, st.api_port)
+            with Vehicle(st.endpoints()["gcs_url"]) as v:
+                v.wait_heartbeat(timeout=20)
+        with pytest.raises(launcher.StackError, match="firmware exited at start"):
+            with running_stack(tmp_path / "fixed", api_port=taken, gcs_port=free_port()):
+                pass
+
+
 def test_colocate_pins_processes_to_one_cpu_and_can_be_turned_off(monkeypatch):
     import os
 
@@ -217,6 +239,7 @@ def test_script_exits_nonzero_with_the_reason_on_refusal(tmp_path):
 
 
 def test_up_starts_both_and_ctrl_c_leaves_no_orphan(tmp_path):
+    # prunefc.ports.free_port, still importable where prunefc up lives
     from lab.up import free_port
     ports = [str(free_port(kind)) for kind in (1, 2)] + [str(free_port()), str(free_port())]  # tcp, udp, udp, udp
     cmd = [sys.executable, "-m", "lab", "up", "--lockstep", "--hil-port", ports[0], "--control-port", ports[1],
