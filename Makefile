@@ -22,12 +22,12 @@ demo: $(STAMP)
 	$(VENV)/bin/prunefc demo
 
 # one pytest worker per core (pytest-xdist); every test picks free ports and waits on conditions, so
-# they run side by side
+# they run side by side; tests that share an expensive cached result are one xdist_group
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist worksteal
+	$(PY) -m pytest -q -n auto --dist loadgroup
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist worksteal -m ''
+	$(PY) -m pytest -q -n auto --dist loadgroup -m ''
 
 bench: $(STAMP)
 	$(VENV)/bin/prunefc bench

@@ -8,16 +8,17 @@ from prunefc.wallclock import SYSTEM, WallClock
 def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
     """Cycle budget on the F405 and emulator throughput; empty when the toolchain is absent."""
     from .build import BuildError, ToolchainMissing, cross_build, kernel_set
-    from .emulator import Counter, EmulatorMissing, Machine
+    from .deps import EmulatorMissing
+    from .emulator import Counter, Machine
     from .targets import load_target
     from .vectors import hover_input
     try:
         target = load_target("stm32f405")
         build = cross_build(target, kernel_set(target.kernels))
         fast, counting = Machine(build), Machine(build, counting=True)
+        counter = Counter(build)
     except (ToolchainMissing, EmulatorMissing, BuildError) as exc:
         return {"mcu_skipped": str(exc).splitlines()[0]}
-    counter = Counter(build)
     words = hover_input()
     n = 500 if quick else 3000
     t0 = wall.perf_counter()

@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import re
 import statistics
-import struct
-import subprocess
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .build import CrossBuild, cross_build, host_build, kernel_set, section_sizes, tool
-from .emulator import SCRATCH, Counter, Machine, TickProfile
-from .isa import disassemble
+from .build import CrossBuild, cross_build, host_build, kernel_set, section_sizes
+from .disasm import disassemble_sections
+from .elf import Elf
+from .emulator import Counter, Machine, TickProfile
 from .targets import Target, load_target
 from .vectors import HostTick
+from .workloads import workload
 
 #: float64 / soft-float helpers from libgcc (AEABI and GNU names)
 SOFT_FLOAT = re.compile(r"^__aeabi_(?:d\w+|f\w+|c[df]\w+|u?i2[fd]|u?l2[fd])$|"
@@ -34,8 +34,6 @@ ALLOWED_UNDEFINED = {"memcpy", "memset", "memmove", "__aeabi_memcpy", "__aeabi_m
 #: integer helpers the fixed-point build may call on an M-profile without them in hardware
 INTEGER_HELPERS = re.compile(r"^__aeabi_(?:l|ul|i|ui)(?:div|divmod|mul|asr|lsl|lsr|cmp|ucmp)\w*$|"
                              r"^__(?:u?div|u?mod|u?divmod|ashl|ashr|lshr|mul|cmp|ucmp)[dst]i\d$")
-#: leaf kernels whose branches are forced directly for the worst-path bound
-LEAF_KERNELS = ("pfc_fhan", "pfc_fal_half", "pfc_fal_quarter", "pfc_alloc_saturate")
 
 
 @dataclass
@@ -51,18 +49,13 @@ class SymbolReport:
 def symbol_check(build: CrossBuild) -> SymbolReport:
     """Check the kernel objects: no powf/libm/double routines/soft-float helpers on an
     FPU target, no float helpers at all in the fixed-point build, no float64 instructions."""
-    nm = tool("nm")
-    objdump = tool("objdump")
     defined: set[str] = set()
     undefined: dict[str, list[str]] = {}
-    for obj in build.kernel_objects:
-        text = subprocess.run([nm, str(obj)], check=True, capture_output=True, text=True).stdout
-        for line in text.splitlines():
-            parts = line.split()
-            if len(parts) == 2 and parts[0] == "U":
-                undefined.setdefault(obj.name, []).append(parts[1])
-            elif len(parts) == 3:
-                defined.add(parts[2])
+    objects = {obj: Elf(obj) for obj in build.kernel_objects}
+    for obj, elf in objects.items():
+        if elf.undefined:
+            undefined[obj.name] = list(elf.undefined)
+        defined |= elf.defined
     problems = []
     for obj, syms in undefined.items():
         for sym in syms:
@@ -72,15 +65,14 @@ def symbol_check(build: CrossBuild) -> SymbolReport:
                 continue
             kind = "soft-float helper" if SOFT_FLOAT.match(sym) else "library call"
             problems.append(f"{obj}: {kind} {sym}")
-    doubles = []
-    for obj in build.kernel_objects:
-        insns, _ = disassemble(objdump, str(obj))
-        doubles += [f"{obj.name}: {i.mnemonic} {i.operands}" for i in insns.values() if i.double]
+    # an object's sections all start at address 0: decode them one by one
+    code = {obj: [i for insns in disassemble_sections(obj).values() for i in insns.values()]
+            for obj in build.kernel_objects}
+    doubles = [f"{obj.name}: {i.mnemonic} {i.operands}" for obj, insns in code.items() for i in insns if i.double]
     problems += [f"double-precision instruction {d}" for d in doubles]
     if build.kset.word == "i":
-        for obj in build.kernel_objects:
-            insns, _ = disassemble(objdump, str(obj))
-            fp = [i for i in insns.values() if i.klass.startswith("fp_")]
+        for obj, insns in code.items():
+            fp = [i for i in insns if i.klass.startswith("fp_")]
             problems += [f"{obj.name}: FPU instruction {i.mnemonic} in the fixed-point build" for i in fp[:5]]
     return SymbolReport(undefined, defined, problems, doubles)
 
@@ -133,60 +125,6 @@ def _profile_tick(machine: Machine, counter: Counter, words: bytes) -> TickProfi
     return counter.profile(trace, stack)
 
 
-def leaf_worst(machine: Machine, counter: Counter) -> dict[str, dict[str, Any]]:
-    """Cost of each branchy leaf kernel on each of its branches, by direct calls."""
-    res: dict[str, dict[str, Any]] = {}
-
-    def cost(name: str, ints=(), floats=()) -> int:
-        _, _, trace = machine.traced_call(name, ints, floats)
-        return counter.profile(trace, 0, entry=name, count=name).cycles
-
-    # fhan(x1, x2, r, h): the four branch combinations of Han's form, at the gains in use
-    fh = {}
-    for r, h in ((0.98, 0.001), (21.0, 0.001), (5.81, 0.001), (0.42, 5.1), (2.11, 1.0), (4.0, 1.0)):
-        pairs = [(x1, x2) for x1 in (0.0, 1e-7, -1e-7, 1e-4, -3e-3, 0.5, -20.0, 300.0)
-                 for x2 in (0.0, 1e-4, -1e-3, 0.05, -2.0, 40.0)]
-        pairs += [(-h * x2, x2) for x2 in (40.0, -3.0, 0.5)]     # y = 0 with a fast x2: |y| <= d0, |a| > d
-        d = r * h
-        for y in (3 * h * d, 0.7, -25.0):                        # on the switching curve: |y| > d0, a ~ 0
-            x2 = -0.5 * (float(np.sqrt(d * d + 8 * r * abs(y))) - d) * float(np.sign(y))
-            pairs.append((y - h * x2, x2))
-        for x1, x2 in pairs:
-                c = cost("pfc_fhan", (), (x1, x2, r, h))
-                code = _fhan_branch(machine, x1, x2, r, h)
-                fh[code] = max(fh.get(code, 0), c)
-    # branch code bit 0: |y| > d0 (square-root branch), bit 1: |a| > d (bang-bang branch)
-    res["pfc_fhan"] = {"worst": max(fh.values()), "per_branch": {f"{k:02b}": v for k, v in sorted(fh.items())}}
-    for name in ("pfc_fal_half", "pfc_fal_quarter"):
-        inside = max(cost(name, (), (e, 0.004)) for e in (0.0, 0.002, -0.001, 0.004))
-        outside = max(cost(name, (), (e, 0.004)) for e in (0.0041, -0.5, 30.0))
-        res[name] = {"worst": max(inside, outside), "per_branch": {"inside": inside, "outside": outside}}
-    # saturation: nominal inverse map, then wrenches that saturate nothing, thrust, roll/pitch, yaw
-    cn_inv, u_addr, n2_addr = SCRATCH + 0x1000, SCRATCH + 0x1100, SCRATCH + 0x1200
-    c_addr, len_addr, fold_addr = SCRATCH + 0x1300, SCRATCH + 0x1400, SCRATCH + 0x1500
-    kf, km, lref = 6.33e-5, 6.1e-7, 0.2
-    machine.write(len_addr, struct.pack("<4f", *(0.2,) * 4))
-    machine.write(fold_addr, struct.pack("<4f", *(0.0,) * 4))
-    machine.call_vfp("pfc_wrench_map", (len_addr, fold_addr, c_addr), (kf, km))
-    machine.call_vfp("pfc_alloc_invert", (c_addr, cn_inv), (kf, km, lref, 0.0))
-    sat = {}
-    for label, U in (("none", (363.0, 0.0, 0.0, 0.0)), ("thrust_high", (2000.0, 0.0, 0.0, 0.0)),
-                     ("thrust_low", (-50.0, 5.0, -5.0, 0.1)), ("roll_pitch", (363.0, 60.0, -60.0, 0.0)),
-                     ("yaw", (363.0, 0.0, 0.0, 5.0)), ("all", (1500.0, 80.0, 80.0, 8.0)),
-                     ("all_low", (5.0, -80.0, 80.0, -8.0))):
-        machine.write(u_addr, struct.pack("<4f", *U))
-        sat[label] = cost("pfc_alloc_saturate", (cn_inv, u_addr, n2_addr), (kf, km, lref, 0.0, 1800.0 ** 2))
-    res["pfc_alloc_saturate"] = {"worst": max(sat.values()), "per_branch": sat}
-    return res
-
-
-def _fhan_branch(machine: Machine, x1: float, x2: float, r: float, h: float) -> int:
-    if "pfc_fhan_branch" not in machine.elf.symbols:
-        return -1
-    machine.call_vfp("pfc_fhan_branch", (), (x1, x2, r, h))
-    return machine.uc.reg_read(machine._arm.UC_ARM_REG_R0)
-
-
 def worst_bound(profile: TickProfile, leaves: dict[str, dict[str, Any]]) -> int:
     """The tick's cycles with every leaf-kernel call priced at that kernel's worst branch."""
     extra = 0
@@ -233,7 +171,6 @@ def measure(target: Target | str, n_vectors: int = 10_000, trace_ticks: int = 30
     """All the figures of ``prunefc mcu-budget`` for one target.
 
     ``kernels`` overrides the profile's kernel set (e.g. ``selftest_q``)."""
-    from .workloads import workload
     if isinstance(target, str):
         target = load_target(target)
     kset = kernel_set(kernels or target.kernels)

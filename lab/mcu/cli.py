@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from .budget import measure
     from .build import BuildError, ToolchainMissing
-    from .emulator import EmulatorMissing
+    from .deps import EmulatorMissing
     names = target_names() if args.target == "all" else [args.target]
     results = []
     for name in names:

@@ -1,16 +1,18 @@
-"""Just enough ELF32 (little-endian ARM) reading for the harness: loadable
-segments and the function symbols.  No third-party dependency."""
+"""What the harness reads from an ARM ELF file (linked image or kernel object), with
+pyelftools: loadable segments, symbols, and the Thumb code that the mapping symbols mark."""
 from __future__ import annotations
 
-import struct
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
-PT_LOAD = 1
-SHT_SYMTAB = 2
+from .deps import require
+
 STT_NOTYPE = 0
-STT_FUNC = 2
 STT_OBJECT = 1
+STT_FUNC = 2
+_KINDS = {"STT_NOTYPE": STT_NOTYPE, "STT_OBJECT": STT_OBJECT, "STT_FUNC": STT_FUNC}
+_SHF_EXECINSTR = 0x4
 
 
 @dataclass(frozen=True)
@@ -33,35 +35,62 @@ class Symbol:
         return self.value & ~1
 
 
+@dataclass(frozen=True)
+class CodeRange:
+    """A run of Thumb instructions in an executable section, between mapping symbols."""
+
+    section: str
+    address: int       # of the first byte (section-relative in an object file)
+    data: bytes
+
+
+def _is_mapping(name: str, kind: str) -> bool:
+    """ARM ELF mapping symbols: ``$t`` (Thumb), ``$a`` (ARM), ``$d`` (data), maybe ``$t.N``."""
+    return name[:1] == "$" and (len(name) == 2 or name[2:3] == ".") and name[1:2] == kind
+
+
 class Elf:
-    """An ARM ELF32 executable: ``segments`` and ``symbols`` (name -> Symbol)."""
+    """An ARM ELF32 file: ``segments``, ``symbols`` (name -> Symbol), the names an object
+    leaves ``undefined`` and those it ``defined``, and its Thumb :meth:`code_ranges`."""
 
     def __init__(self, path: str | Path):
+        elffile = require("elftools.elf.elffile")
         self.path = Path(path)
-        raw = self.path.read_bytes()
-        if raw[:4] != b"\x7fELF" or raw[4] != 1 or raw[5] != 1:
-            raise ValueError(f"{path}: not a little-endian ELF32 file")
-        (self.entry, phoff, shoff, phentsize, phnum, shentsize, shnum) = (
-            struct.unpack_from("<I", raw, 24)[0], *struct.unpack_from("<II", raw, 28),
-            *struct.unpack_from("<HH", raw, 42), *struct.unpack_from("<HH", raw, 46))
-        self.segments: list[Segment] = []
-        for i in range(phnum):
-            p_type, p_offset, p_vaddr, p_paddr, p_filesz, p_memsz = struct.unpack_from(
-                "<IIIIII", raw, phoff + i * phentsize)
-            if p_type == PT_LOAD and p_memsz:
-                self.segments.append(Segment(p_vaddr, p_paddr, raw[p_offset:p_offset + p_filesz], p_memsz))
-        sections = [struct.unpack_from("<IIIIIIIIII", raw, shoff + i * shentsize) for i in range(shnum)]
+        # read into memory: pyelftools reads lazily from the stream it is given
+        elf = elffile.ELFFile(io.BytesIO(self.path.read_bytes()))
+        if elf.elfclass != 32 or not elf.little_endian or elf["e_machine"] != "EM_ARM":
+            raise ValueError(f"{path}: not a little-endian ARM ELF32 file")
+        self.entry: int = elf["e_entry"]
+        self.relocatable = elf["e_type"] == "ET_REL"
+        self.segments: list[Segment] = [
+            Segment(seg["p_vaddr"], seg["p_paddr"], seg.data(), seg["p_memsz"])
+            for seg in elf.iter_segments() if seg["p_type"] == "PT_LOAD" and seg["p_memsz"]]
         self.symbols: dict[str, Symbol] = {}
-        for sh in sections:
-            if sh[1] != SHT_SYMTAB:
+        self.undefined: list[str] = []       # as `nm` lists them ("U"): strong references, by name
+        self.defined: set[str] = set()       # every other symbol `nm` lists
+        self._mapping: dict[int, list[tuple[int, str]]] = {}    # section index -> [(value, t|a|d)]
+        for symtab in elf.iter_sections():
+            if symtab["sh_type"] != "SHT_SYMTAB":
                 continue
-            str_sh = sections[sh[6]]
-            strtab = raw[str_sh[4]:str_sh[4] + str_sh[5]]
-            for off in range(sh[4], sh[4] + sh[5], 16):
-                st_name, st_value, st_size, st_info, _other, _shndx = struct.unpack_from("<IIIBBH", raw, off)
-                name = strtab[st_name:strtab.index(b"\0", st_name)].decode()
-                if name and not name.startswith("$") and (st_info & 0xF) in (STT_NOTYPE, STT_FUNC, STT_OBJECT):
-                    self.symbols[name] = Symbol(name, st_value, st_size, st_info & 0xF)
+            for sym in symtab.iter_symbols():
+                name, kind, shndx = sym.name, sym["st_info"]["type"], sym["st_shndx"]
+                if name.startswith("$"):
+                    if isinstance(shndx, int) and any(_is_mapping(name, k) for k in "tad"):
+                        self._mapping.setdefault(shndx, []).append((sym["st_value"], name[1]))
+                    continue
+                if not name or kind in ("STT_SECTION", "STT_FILE"):
+                    continue
+                if shndx == "SHN_UNDEF":
+                    if sym["st_info"]["bind"] != "STB_WEAK":     # nm prints weak ones as "w"
+                        self.undefined.append(name)
+                else:
+                    self.defined.add(name)
+                if kind in _KINDS:
+                    # a later symbol of the same name wins, as it always has here
+                    self.symbols[name] = Symbol(name, sym["st_value"], sym["st_size"], _KINDS[kind])
+        self.undefined.sort()
+        self._sections = [(i, s.name, s["sh_addr"], s.data()) for i, s in enumerate(elf.iter_sections())
+                          if s["sh_type"] == "SHT_PROGBITS" and s["sh_flags"] & _SHF_EXECINSTR]
 
     def functions(self) -> list[Symbol]:
         """Function symbols sorted by address."""
@@ -74,3 +103,21 @@ class Elf:
             return self.symbols[name].value
         except KeyError:
             raise KeyError(f"{self.path.name}: no symbol '{name}'") from None
+
+    def code_ranges(self) -> list[CodeRange]:
+        """The Thumb code of every executable section, literal pools (``$d``) left out.
+
+        A section without mapping symbols is taken as Thumb throughout (M-profile cores
+        execute nothing else); ``$a`` (ARM) ranges cannot run on them and are skipped."""
+        out = []
+        for index, name, addr, data in self._sections:
+            # symbol values are section offsets in an object, addresses in an image
+            base = 0 if self.relocatable else addr
+            marks = sorted({(value - base, kind) for value, kind in self._mapping.get(index, [])})
+            if not marks:
+                marks = [(0, "t")]
+            ends = [off for off, _ in marks[1:]] + [len(data)]
+            for (start, kind), end in zip(marks, ends):
+                if kind == "t" and end > start:
+                    out.append(CodeRange(name, addr + start, data[start:end]))
+        return out

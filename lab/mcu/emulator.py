@@ -8,16 +8,23 @@ whether the block's final branch was taken.  A shadow call stack (BL pushes the
 return address, a branch to another function's entry is a tail call, reaching the
 top return address pops) attributes every block to the functions active at the
 time, so per-kernel figures are inclusive of callees.
+
+The counting machine is two unicorn instances over the same host memory: calls that
+are not recorded (resets, warm-up ticks, argument look-ups) run on the one without
+hooks, and only recorded calls pay for a Python callback per block.
 """
 from __future__ import annotations
 
 import bisect
+import ctypes
 import struct
 from dataclasses import dataclass, field
 
-from .build import CrossBuild, tool
+from .build import CrossBuild
+from .deps import EmulatorMissing, require  # noqa: F401  (EmulatorMissing: raised from here, caught by callers)
+from .disasm import disassemble
 from .elf import Elf
-from .isa import BlockCost, Insn, block_cost, disassemble, stream
+from .isa import BlockCost, Insn, block_cost, stream
 
 MAGIC_RETURN = 0x1FFF0000       # LR for harness calls: unicorn stops when PC gets here
 SCRATCH = 0x30000000            # I/O buffers for shim_tick(in, out), outside the image
@@ -25,20 +32,8 @@ SCRATCH_BYTES = 0x10000
 SCS_PAGE = 0xE000E000           # system control space page (CPACR lives at 0xE000ED88)
 STACK_PAINT = 0xA5A5A5A5
 PAINT_WINDOW = 16384            # bytes below the stack top painted before a traced tick
-
-
-class EmulatorMissing(RuntimeError):
-    """The unicorn package is not installed."""
-
-
-def _unicorn():
-    try:
-        import unicorn
-        from unicorn import arm_const
-    except ImportError:
-        raise EmulatorMissing("unicorn not installed; `pip install unicorn` "
-                              "(or `pip install prunefc[mcu]`)") from None
-    return unicorn, arm_const
+_PAINT_BYTE = struct.pack("<I", STACK_PAINT)[:1]
+assert struct.pack("<I", STACK_PAINT) == _PAINT_BYTE * 4, "the stack scan needs a one-byte pattern"
 
 
 @dataclass
@@ -72,25 +67,30 @@ def _round_up(n: int, to: int = 0x1000) -> int:
 
 
 class Machine:
-    """One unicorn instance holding a loaded image, callable with AAPCS arguments."""
+    """A loaded image in unicorn, callable with AAPCS arguments.
+
+    ``counting=True`` adds the recording instance (block hook, tick-entry hook) that
+    :meth:`traced_call` and :meth:`traced_tick` run on; every other call runs unhooked."""
 
     def __init__(self, build: CrossBuild, counting: bool = False):
-        uc_mod, arm = _unicorn()
+        uc_mod = require("unicorn")
+        arm = require("unicorn.arm_const")
+        self._uc_mod = uc_mod
         self._arm = arm
         self.build = build
         self.elf = Elf(build.elf)
         target = build.target
-        uc = uc_mod.Uc(uc_mod.UC_ARCH_ARM, uc_mod.UC_MODE_THUMB | uc_mod.UC_MODE_MCLASS)
-        uc.ctl_set_cpu_model(getattr(arm, f"UC_CPU_ARM_{target.unicorn_cpu}"))
-        uc.mem_map(target.flash_origin, _round_up(target.flash_bytes))
-        uc.mem_map(target.ram_origin, _round_up(target.ram_bytes))
-        uc.mem_map(SCS_PAGE, 0x1000)
-        uc.mem_map(MAGIC_RETURN, 0x1000)
-        uc.mem_map(SCRATCH, SCRATCH_BYTES)
+        regions = [(target.flash_origin, _round_up(target.flash_bytes)),
+                   (target.ram_origin, _round_up(target.ram_bytes)),
+                   (SCS_PAGE, 0x1000), (MAGIC_RETURN, 0x1000), (SCRATCH, SCRATCH_BYTES)]
+        # host memory both instances map (zero-filled, like mem_map); kept alive here
+        self._memory = [ctypes.create_string_buffer(size) for _, size in regions] if counting else None
+        self._fast = self._new_uc(regions)
+        self._hooked = self._new_uc(regions) if counting else None
+        self._last = self._fast         # the instance whose registers hold the last call's results
         for seg in self.elf.segments:
             if seg.data:
-                uc.mem_write(seg.paddr, seg.data)
-        self.uc = uc
+                self._fast.mem_write(seg.paddr, seg.data)
         self.stack_top = target.ram_origin + target.ram_bytes
         if "_ebss" not in self.elf.symbols:
             raise RuntimeError(f"{build.elf}: no _ebss symbol (linker script not ours?)")
@@ -100,13 +100,9 @@ class Machine:
         self._entry_sp: list[int] = []
         self._recording = False
         if counting:
-            uc.hook_add(uc_mod.UC_HOOK_BLOCK, self._on_block)
+            self._hooked.hook_add(uc_mod.UC_HOOK_BLOCK, self._on_block)
             tick = self.elf.symbols[build.kset.tick].start
-            uc.hook_add(uc_mod.UC_HOOK_CODE, self._on_tick_entry, begin=tick, end=tick)
-        if build.target.has_fpu:
-            # what mcu_runtime_init does through the SCS, done on the CPU model too
-            cpacr = uc.reg_read(arm.UC_ARM_REG_C1_C0_2)
-            uc.reg_write(arm.UC_ARM_REG_C1_C0_2, cpacr | (0xF << 20))
+            self._hooked.hook_add(uc_mod.UC_HOOK_CODE, self._on_tick_entry, begin=tick, end=tick)
         self.call("mcu_runtime_init")
         self.call("shim_init")
         self.words_in = self.call("shim_info", 1)
@@ -114,36 +110,60 @@ class Machine:
         self.state_bytes = self.call("shim_info", 0)
         self.state_addr = self.call("shim_state")
 
+    def _new_uc(self, regions: list[tuple[int, int]]):
+        uc_mod, arm = self._uc_mod, self._arm
+        uc = uc_mod.Uc(uc_mod.UC_ARCH_ARM, uc_mod.UC_MODE_THUMB | uc_mod.UC_MODE_MCLASS)
+        uc.ctl_set_cpu_model(getattr(arm, f"UC_CPU_ARM_{self.build.target.unicorn_cpu}"))
+        for i, (address, size) in enumerate(regions):
+            if self._memory is None:
+                uc.mem_map(address, size)
+            else:
+                uc.mem_map_ptr(address, size, uc_mod.UC_PROT_ALL, ctypes.addressof(self._memory[i]))
+        if self.build.target.has_fpu:
+            # what mcu_runtime_init does through the SCS, done on the CPU model too
+            cpacr = uc.reg_read(arm.UC_ARM_REG_C1_C0_2)
+            uc.reg_write(arm.UC_ARM_REG_C1_C0_2, cpacr | (0xF << 20))
+        return uc
+
+    @property
+    def uc(self):
+        """The unicorn instance that ran the last call (read its result registers here)."""
+        return self._last
+
     def _on_block(self, uc, address, size, user_data):
-        if self._recording:
-            self._trace.append((address, size))
+        # only the hooked instance calls this, and it runs recorded calls only
+        self._trace.append((address, size))
 
     def _on_tick_entry(self, uc, address, size, user_data):
-        if self._recording:
-            self._entry_sp.append(uc.reg_read(self._arm.UC_ARM_REG_SP))
+        self._entry_sp.append(uc.reg_read(self._arm.UC_ARM_REG_SP))
 
-    def call(self, name: str, *args: int) -> int:
-        """Call a function with up to four integer/pointer arguments; return r0."""
+    def _run(self, name: str, ints: tuple[int, ...], floats: tuple[float, ...]):
         arm = self._arm
-        uc = self.uc
+        uc = self._hooked if self._recording else self._fast
+        self._last = uc
+        for i, f in enumerate(floats):
+            uc.reg_write(arm.UC_ARM_REG_S0 + i, struct.unpack("<I", struct.pack("<f", f))[0])
         for reg, value in zip((arm.UC_ARM_REG_R0, arm.UC_ARM_REG_R1, arm.UC_ARM_REG_R2,
-                               arm.UC_ARM_REG_R3), args):
+                               arm.UC_ARM_REG_R3), ints):
             uc.reg_write(reg, value & 0xFFFFFFFF)
         uc.reg_write(arm.UC_ARM_REG_SP, self.stack_top)
         uc.reg_write(arm.UC_ARM_REG_LR, MAGIC_RETURN | 1)
         uc.emu_start(self.elf.address(name) | 1, MAGIC_RETURN)
-        return uc.reg_read(arm.UC_ARM_REG_R0)
+        return uc
+
+    def call(self, name: str, *args: int) -> int:
+        """Call a function with up to four integer/pointer arguments; return r0."""
+        return self._run(name, args, ()).reg_read(self._arm.UC_ARM_REG_R0)
 
     def call_vfp(self, name: str, ints: tuple[int, ...] = (), floats: tuple[float, ...] = ()) -> float:
         """Call with AAPCS-VFP arguments (pointers in r0-r3, floats in s0-s15); return s0."""
-        arm = self._arm
-        for i, f in enumerate(floats):
-            self.uc.reg_write(arm.UC_ARM_REG_S0 + i, struct.unpack("<I", struct.pack("<f", f))[0])
-        self.call(name, *ints)
-        return struct.unpack("<f", struct.pack("<I", self.uc.reg_read(arm.UC_ARM_REG_S0)))[0]
+        uc = self._run(name, ints, floats)
+        return struct.unpack("<f", struct.pack("<I", uc.reg_read(self._arm.UC_ARM_REG_S0)))[0]
 
     def traced_call(self, name: str, ints: tuple[int, ...] = (), floats: tuple[float, ...] = ()):
         """call_vfp with the block trace recorded; returns (s0, r0, trace)."""
+        if not self.counting:
+            raise RuntimeError("traced_call needs Machine(counting=True)")
         self._trace = []
         self._recording = True
         try:
@@ -153,10 +173,10 @@ class Machine:
         return f, self.uc.reg_read(self._arm.UC_ARM_REG_R0), self._trace
 
     def write(self, address: int, data: bytes) -> None:
-        self.uc.mem_write(address, data)
+        self._fast.mem_write(address, data)        # memory is shared by both instances
 
     def read(self, address: int, n: int) -> bytes:
-        return bytes(self.uc.mem_read(address, n))
+        return bytes(self._fast.mem_read(address, n))
 
     # -- the shim ABI -------------------------------------------------------------------
     def reset(self) -> None:
@@ -165,13 +185,13 @@ class Machine:
 
     def tick(self, words_in: bytes) -> bytes:
         """One shim_tick(in, out) on raw 32-bit words; returns the output words."""
-        self.uc.mem_write(SCRATCH, words_in)
+        self._fast.mem_write(SCRATCH, words_in)
         self.call("shim_tick", SCRATCH, SCRATCH + 0x8000)
-        return bytes(self.uc.mem_read(SCRATCH + 0x8000, 4 * self.words_out))
+        return bytes(self._fast.mem_read(SCRATCH + 0x8000, 4 * self.words_out))
 
     def state(self) -> bytes:
         """The raw bytes of the kernel state struct."""
-        return bytes(self.uc.mem_read(self.state_addr, self.state_bytes))
+        return bytes(self._fast.mem_read(self.state_addr, self.state_bytes))
 
     # -- counting ------------------------------------------------------------------------
     def traced_tick(self, words_in: bytes) -> tuple[bytes, list[tuple[int, int]], int]:
@@ -183,7 +203,7 @@ class Machine:
         # paint a window below the stack top (whole free RAM is slow to paint every tick)
         paint_len = min(self.stack_top - self.stack_floor, PAINT_WINDOW) & ~3
         floor = self.stack_top - paint_len
-        self.uc.mem_write(floor, struct.pack("<I", STACK_PAINT) * (paint_len // 4))
+        self._fast.mem_write(floor, struct.pack("<I", STACK_PAINT) * (paint_len // 4))
         self._trace = []
         self._entry_sp = []
         self._recording = True
@@ -191,13 +211,11 @@ class Machine:
             out = self.tick(words_in)
         finally:
             self._recording = False
-        painted = bytes(self.uc.mem_read(floor, paint_len))
-        pattern = struct.pack("<I", STACK_PAINT)
-        lowest = self.stack_top
-        for off in range(0, paint_len, 4):
-            if painted[off:off + 4] != pattern:
-                lowest = floor + off
-                break
+        painted = bytes(self._fast.mem_read(floor, paint_len))
+        # the paint word repeats one byte, so the lowest overwritten word is the one that
+        # holds the first byte that differs from it
+        untouched = len(painted) - len(painted.lstrip(_PAINT_BYTE))
+        lowest = self.stack_top if untouched == paint_len else floor + (untouched & ~3)
         if lowest == floor and floor > self.stack_floor:
             raise RuntimeError(f"stack use reached the {paint_len}-byte paint window; raise PAINT_WINDOW")
         entry_sp = self._entry_sp[0] if self._entry_sp else self.stack_top
@@ -210,7 +228,7 @@ class Counter:
     def __init__(self, build: CrossBuild):
         self.build = build
         self.table = build.target.cycles
-        self.insns, _ = disassemble(tool("objdump"), str(build.elf))
+        self.insns = disassemble(build.elf)
         elf = Elf(build.elf)
         self.funcs = elf.functions()
         self.starts = [f.start for f in self.funcs]
@@ -265,68 +283,94 @@ class Counter:
         ``entry`` is the function the trace starts in (the harness's call target);
         ``count`` defaults to the kernel set's tick function."""
         count = count or self.tick_name
+        blocks, entries = self._blocks, self.entries
         frames: list[list] = [[entry, MAGIC_RETURN, 0]]    # [function, return address, cycles at entry]
         calls: list[tuple[str, int]] = []
         spans: list[tuple[str, int, int, int]] = []
         count_depth = 0 if entry == count else -1
         n_taken = 0
-        clock = clock_prev = fpu_free = 0     # running clock of the whole trace, FPU busy-until
+        clock = fpu_free = 0                  # running clock of the whole trace, FPU busy-until
         funcs: dict[str, FunctionCost] = {}
-        classes: dict[str, int] = {}
         unknown: dict[str, int] = {}
         total_cycles = total_insns = 0
+        counted: dict[tuple[int, int], int] = {}    # block -> times counted, in first-seen order
+        # The shadow stack changes only at calls and returns.  Between two changes (an
+        # epoch) the active functions are fixed, so their inclusive figures are added once
+        # per epoch instead of once per block.
+        inside = entry == count               # is ``count`` on the shadow stack
+        epoch_cycles = epoch_insns = 0        # total_cycles / total_insns when the epoch began
+
+        def close_epoch() -> None:
+            # only the entry frame's function can be new to ``funcs`` here (calls and tail
+            # calls add theirs), so the insertion order is the one of a per-block update
+            for name in {f[0] for f in frames}:
+                fc = funcs.setdefault(name, FunctionCost())
+                fc.cycles += total_cycles - epoch_cycles
+                fc.instructions += total_insns - epoch_insns
+            funcs[frames[-1][0]].self_cycles += total_cycles - epoch_cycles
+
         prev: BlockCost | None = None
         trace = [(a, s) for a, s in trace if s > 0]
-        for i, (addr, size) in enumerate(trace):
-            bc = self.block(addr, size)
+        n = len(trace)
+        for i in range(n):
+            key = trace[i]
+            addr = key[0]
+            bc = blocks.get(key)
+            if bc is None:
+                bc = self.block(*key)
             # 1. update the shadow call stack for the transfer that led here
-            if prev is not None and prev.last is not None:
-                last = prev.last
-                if addr in self.entries and last.klass == "branch" and last.base in ("bl", "blx"):
-                    frames.append([self.entries[addr], last.fallthrough, total_cycles])
+            if prev is not None and prev.last is not None and (addr == frames[-1][1] or addr in entries):
+                if inside:
+                    close_epoch()
+                epoch_cycles, epoch_insns = total_cycles, total_insns
+                if addr in entries and prev.call:
+                    frames.append([entries[addr], prev.fallthrough, total_cycles])
                     if frames[-1][0] == count:
                         count_depth = len(frames) - 1
-                    funcs.setdefault(self.entries[addr], FunctionCost()).calls += 1
+                    funcs.setdefault(entries[addr], FunctionCost()).calls += 1
                 elif addr == frames[-1][1]:
                     done = frames.pop()
                     calls.append((done[0], total_cycles - done[2]))
                     spans.append((done[0], done[2], total_cycles, len(frames)))
-                elif addr in self.entries and self.entries[addr] != frames[-1][0] and (
-                        last.klass == "branch" or last.writes_pc):
+                elif addr in entries and entries[addr] != frames[-1][0] and prev.transfer:
                     calls.append((frames[-1][0], total_cycles - frames[-1][2]))
                     spans.append((frames[-1][0], frames[-1][2], total_cycles, len(frames) - 1))
-                    frames[-1][0] = self.entries[addr]          # tail call
+                    frames[-1][0] = entries[addr]          # tail call
                     if frames[-1][0] == count:
                         count_depth = len(frames) - 1
                     frames[-1][2] = total_cycles
-                    funcs.setdefault(self.entries[addr], FunctionCost()).calls += 1
+                    funcs.setdefault(entries[addr], FunctionCost()).calls += 1
+                inside = any(f[0] == count for f in frames)
             # 2. price the block (taken or not is known from the next block's address)
-            nxt = trace[i + 1][0] if i + 1 < len(trace) else None
-            taken = bc.last is None or nxt != bc.last.fallthrough
-            clock, fpu_free = stream(bc, taken, clock, fpu_free)
-            cycles, clock_prev = clock - clock_prev, clock
-            active = {f[0] for f in frames}
-            if count in active:
-                if taken and bc.last is not None and (bc.last.klass == "branch" or bc.last.writes_pc):
+            taken = (trace[i + 1][0] if i + 1 < n else None) != bc.fallthrough
+            if fpu_free <= clock and not bc.has_divsqrt:
+                cycles = bc.cycles_taken if taken else bc.cycles_fallthrough
+                clock += cycles
+            else:
+                now, fpu_free = stream(bc, taken, clock, fpu_free)
+                cycles, clock = now - clock, now
+            if inside:
+                if taken and bc.transfer:
                     n_taken += 1
                 total_cycles += cycles
                 total_insns += bc.n_insns
-                self.executed.add((addr, size))
-                for k, n in bc.classes.items():
-                    classes[k] = classes.get(k, 0) + n
-                for name in active:
-                    fc = funcs.setdefault(name, FunctionCost())
-                    fc.cycles += cycles
-                    fc.instructions += bc.n_insns
-                funcs[frames[-1][0]].self_cycles += cycles
-                if "unknown" in bc.classes:
+                counted[key] = counted.get(key, 0) + 1
+                if bc.has_unknown:
                     a = addr
-                    while a < addr + size:
+                    while a < addr + key[1]:
                         ins = self.insns[a]
                         if ins.klass == "unknown":
                             unknown[ins.mnemonic] = unknown.get(ins.mnemonic, 0) + 1
                         a += ins.size
             prev = bc
-        inside = {k: v for k, v in funcs.items() if v.cycles}
-        return TickProfile(total_cycles, total_insns, classes, inside, stack_bytes, unknown, calls, n_taken,
+        if inside:
+            close_epoch()
+        self.executed.update(counted)
+        # per-class counts in order of first appearance, as a per-block sum would have them
+        classes: dict[str, int] = {}
+        for key, times in counted.items():
+            for k, c in blocks[key].classes.items():
+                classes[k] = classes.get(k, 0) + c * times
+        inside_funcs = {k: v for k, v in funcs.items() if v.cycles}
+        return TickProfile(total_cycles, total_insns, classes, inside_funcs, stack_bytes, unknown, calls, n_taken,
                            spans, count_depth)

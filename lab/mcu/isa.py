@@ -1,7 +1,9 @@
-"""Thumb-2 instruction classes and their cycle cost, from ``objdump -d`` text.
+"""Thumb-2 instruction classes and their cycle cost.
 
-Each executed instruction is put in one class (``alu``, ``load``, ``fp_mac``...);
-a target's cycle table (lab/targets/*.toml) prices the classes.  Costs that
+An instruction arrives as its address, size, mnemonic and operand text (decoded from the
+image by :mod:`lab.mcu.disasm`); :func:`make_insn` gives it its class and the facts the
+timing rules need.  Each executed instruction is put in one class (``alu``, ``load``,
+``fp_mac``...); a target's cycle table (lab/targets/*.toml) prices the classes.  Costs that
 depend on what ran before (load pipelining) or after (branch taken or not) are
 applied by :func:`block_cost`, which sees the instructions of one basic block in
 order and whether the block's final branch was taken.
@@ -9,8 +11,7 @@ order and whether the block's final branch was taken.
 from __future__ import annotations
 
 import re
-import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 CONDS = {"eq", "ne", "cs", "hs", "cc", "lo", "mi", "pl", "vs", "vc", "hi", "ls", "ge", "lt", "gt", "le", "al"}
 
@@ -49,8 +50,9 @@ for _c in ("it", "itt", "ite", "ittt", "itte", "itet", "itee", "itttt", "ittte",
 
 #: classes that touch memory through the single-transfer load/store unit
 _SINGLE_MEM = {"load", "store", "fp_load", "fp_store"}
-_LINE = re.compile(r"^\s*([0-9a-f]+):\s+((?:[0-9a-f]{4}\s?){1,2})\s+(\S+)\s*(.*)$")
-_FUNC = re.compile(r"^([0-9a-f]+) <([^>]+)>:$")
+#: register names as disassemblers print them -> one spelling (objdump says ``sl fp ip``,
+#: capstone ``r10 r11 r12`` or ``sb sl fp ip``), so "wrote the base register" compares names
+_REG_NAME = {"sb": "r9", "sl": "r10", "fp": "r11", "ip": "r12", "r13": "sp", "r14": "lr", "r15": "pc"}
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ class Insn:
 
     address: int
     size: int
-    mnemonic: str      # as printed, e.g. "vmul.f32", "bne.n", "ldr.w"
+    mnemonic: str      # as the decoder prints it, e.g. "vmul.f32", "bne", "ldr.w"
     operands: str
     klass: str         # cycle class, "unknown" if not recognised
     base: str          # mnemonic with width, type, S and condition suffixes removed
@@ -67,8 +69,8 @@ class Insn:
     writes_pc: bool = False        # a taken control transfer every time it executes
     nregs: int = 0                 # register count of LDM/STM/PUSH/POP/VLDM/VPUSH...
     double: bool = False           # operates on float64 (.f64 or a d-register arithmetic)
-    dest: str = ""                 # first register written (ALU result, load destination)
-    addr_base: str = ""            # address base register of a load/store
+    dest: str = ""                 # first register written (ALU result, load destination): r0..r12, sp, lr, pc
+    addr_base: str = ""            # address base register of a load/store, spelled the same way
 
     @property
     def fallthrough(self) -> int:
@@ -133,11 +135,11 @@ def _registers(klass: str, base: str, ops: str) -> tuple[str, str]:
     dest = first if klass in ("alu", "load", "fp_load", "mul", "mla") and base not in _NO_DEST else ""
     m = re.search(r"\[\s*(\w+)", ops)
     addr_base = m.group(1) if m and klass in _SINGLE_MEM | {"ldrd"} else ""
-    return dest, addr_base
+    return _REG_NAME.get(dest, dest), _REG_NAME.get(addr_base, addr_base)
 
 
 def is_double(mnemonic: str) -> bool:
-    """True for float64 arithmetic or conversion (objdump prints a ``.f64`` type).
+    """True for float64 arithmetic or conversion (printed with a ``.f64`` type).
 
     VPUSH/VPOP of d registers (callee-saved spills) and ``vmov`` of a d register to
     two core registers are data movement and do not count.
@@ -145,36 +147,13 @@ def is_double(mnemonic: str) -> bool:
     return ".f64" in mnemonic.lower()
 
 
-def decode(objdump_text: str) -> tuple[dict[int, Insn], dict[int, str]]:
-    """Parse ``objdump -d`` output into {address: Insn} and {address: function name}."""
-    insns: dict[int, Insn] = {}
-    funcs: dict[int, str] = {}
-    for line in objdump_text.splitlines():
-        fm = _FUNC.match(line)
-        if fm:
-            funcs[int(fm.group(1), 16)] = fm.group(2)
-            continue
-        m = _LINE.match(line)
-        if not m:
-            continue
-        addr = int(m.group(1), 16)
-        size = 2 * len(m.group(2).split())
-        mnem = m.group(3)
-        if mnem.startswith("."):          # .word / .short literal data
-            continue
-        ops = m.group(4).split(";")[0].split("@")[0].strip()
-        klass, base, cond, wpc = classify(mnem, ops)
-        nregs = _count_regs(ops) if klass in ("multiple", "fp_multiple") else 0
-        dest, addr_base = _registers(klass, base, ops)
-        insns[addr] = Insn(addr, size, mnem, ops, klass, base, cond, wpc, nregs, is_double(mnem),
-                           dest, addr_base)
-    return insns, funcs
-
-
-def disassemble(objdump: str, path: str) -> tuple[dict[int, Insn], dict[int, str]]:
-    """Run ``objdump -d`` on an ELF or object file and decode it."""
-    text = subprocess.run([objdump, "-d", path], check=True, capture_output=True, text=True).stdout
-    return decode(text)
+def make_insn(address: int, size: int, mnemonic: str, operands: str) -> Insn:
+    """One instruction from its printed form (mnemonic with suffixes, operand text)."""
+    klass, base, cond, wpc = classify(mnemonic, operands)
+    nregs = _count_regs(operands) if klass in ("multiple", "fp_multiple") else 0
+    dest, addr_base = _registers(klass, base, operands)
+    return Insn(address, size, mnemonic, operands, klass, base, cond, wpc, nregs, is_double(mnemonic),
+                dest, addr_base)
 
 
 def insn_cost(insn: Insn, table: dict[str, int], prev: Insn | None) -> int:
@@ -225,10 +204,21 @@ class BlockCost:
     divsqrt_latency: tuple[int, ...] = ()   # >0: a VDIV/VSQRT that frees the FPU this late
     branch_fall: int = 0
     branch_taken: int = 0
+    # derived once here, read for every executed block by the counter (see __post_init__)
+    has_divsqrt: bool = field(init=False)       # a VDIV/VSQRT that keeps the FPU busy
+    has_unknown: bool = field(init=False)       # an instruction of class "unknown"
+    fallthrough: int = field(init=False)        # address after the last instruction, -1 if empty
+    transfer: bool = field(init=False)          # ends in a branch or another write of the PC
+    call: bool = field(init=False)              # ends in BL/BLX
 
-    @property
-    def has_divsqrt(self) -> bool:
-        return any(self.divsqrt_latency)
+    def __post_init__(self) -> None:
+        last = self.last
+        derived = {"has_divsqrt": any(self.divsqrt_latency), "has_unknown": "unknown" in self.classes,
+                   "fallthrough": -1 if last is None else last.fallthrough,
+                   "transfer": last is not None and (last.klass == "branch" or last.writes_pc),
+                   "call": last is not None and last.klass == "branch" and last.base in ("bl", "blx")}
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
 
 
 def block_cost(insns: list[Insn], table: dict[str, int]) -> BlockCost:

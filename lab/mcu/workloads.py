@@ -14,7 +14,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import vectors
-from .emulator import Counter, Machine
+from .emulator import SCRATCH, Counter, Machine
 
 CostFn = Callable[..., int]
 
@@ -66,9 +66,60 @@ class Float32Workload(Workload):
         return {"trace": vectors.record_closed_loop(host, n, seed),
                 "plant_trace": vectors.record_plant_loop(host, n, seed)}
 
+    #: leaf kernels whose branches are forced directly for the worst-path bound
+    LEAF_KERNELS = ("pfc_fhan", "pfc_fal_half", "pfc_fal_quarter", "pfc_alloc_saturate")
+
     def leaf_worst(self, machine, counter):
-        from .budget import leaf_worst
-        return leaf_worst(machine, counter)
+        res: dict[str, dict[str, Any]] = {}
+
+        def cost(name: str, ints=(), floats=()) -> int:
+            return _cost(machine, counter, name, ints, floats)
+
+        # fhan(x1, x2, r, h): the four branch combinations of Han's form, at the gains in use
+        fh = {}
+        for r, h in ((0.98, 0.001), (21.0, 0.001), (5.81, 0.001), (0.42, 5.1), (2.11, 1.0), (4.0, 1.0)):
+            pairs = [(x1, x2) for x1 in (0.0, 1e-7, -1e-7, 1e-4, -3e-3, 0.5, -20.0, 300.0)
+                     for x2 in (0.0, 1e-4, -1e-3, 0.05, -2.0, 40.0)]
+            pairs += [(-h * x2, x2) for x2 in (40.0, -3.0, 0.5)]     # y = 0 with a fast x2: |y| <= d0, |a| > d
+            d = r * h
+            for y in (3 * h * d, 0.7, -25.0):                        # on the switching curve: |y| > d0, a ~ 0
+                x2 = -0.5 * (float(np.sqrt(d * d + 8 * r * abs(y))) - d) * float(np.sign(y))
+                pairs.append((y - h * x2, x2))
+            for x1, x2 in pairs:
+                c = cost("pfc_fhan", (), (x1, x2, r, h))
+                code = _fhan_branch(machine, x1, x2, r, h)
+                fh[code] = max(fh.get(code, 0), c)
+        # branch code bit 0: |y| > d0 (square-root branch), bit 1: |a| > d (bang-bang branch)
+        res["pfc_fhan"] = {"worst": max(fh.values()), "per_branch": {f"{k:02b}": v for k, v in sorted(fh.items())}}
+        for name in ("pfc_fal_half", "pfc_fal_quarter"):
+            inside = max(cost(name, (), (e, 0.004)) for e in (0.0, 0.002, -0.001, 0.004))
+            outside = max(cost(name, (), (e, 0.004)) for e in (0.0041, -0.5, 30.0))
+            res[name] = {"worst": max(inside, outside), "per_branch": {"inside": inside, "outside": outside}}
+        # saturation: nominal inverse map, then wrenches that saturate nothing, thrust, roll/pitch, yaw
+        cn_inv, u_addr, n2_addr = SCRATCH + 0x1000, SCRATCH + 0x1100, SCRATCH + 0x1200
+        c_addr, len_addr, fold_addr = SCRATCH + 0x1300, SCRATCH + 0x1400, SCRATCH + 0x1500
+        kf, km, lref = 6.33e-5, 6.1e-7, 0.2
+        machine.write(len_addr, struct.pack("<4f", *(0.2,) * 4))
+        machine.write(fold_addr, struct.pack("<4f", *(0.0,) * 4))
+        machine.call_vfp("pfc_wrench_map", (len_addr, fold_addr, c_addr), (kf, km))
+        machine.call_vfp("pfc_alloc_invert", (c_addr, cn_inv), (kf, km, lref, 0.0))
+        sat = {}
+        for label, U in (("none", (363.0, 0.0, 0.0, 0.0)), ("thrust_high", (2000.0, 0.0, 0.0, 0.0)),
+                         ("thrust_low", (-50.0, 5.0, -5.0, 0.1)), ("roll_pitch", (363.0, 60.0, -60.0, 0.0)),
+                         ("yaw", (363.0, 0.0, 0.0, 5.0)), ("all", (1500.0, 80.0, 80.0, 8.0)),
+                         ("all_low", (5.0, -80.0, 80.0, -8.0))):
+            machine.write(u_addr, struct.pack("<4f", *U))
+            sat[label] = cost("pfc_alloc_saturate", (cn_inv, u_addr, n2_addr), (kf, km, lref, 0.0, 1800.0 ** 2))
+        res["pfc_alloc_saturate"] = {"worst": max(sat.values()), "per_branch": sat}
+        return res
+
+
+def _fhan_branch(machine: Machine, x1: float, x2: float, r: float, h: float) -> int:
+    """Which branches fhan takes at these arguments (the kernels' own pfc_fhan_branch), -1 if absent."""
+    if "pfc_fhan_branch" not in machine.elf.symbols:
+        return -1
+    machine.call_vfp("pfc_fhan_branch", (), (x1, x2, r, h))
+    return machine.uc.reg_read(machine._arm.UC_ARM_REG_R0)
 
 
 Q_ONE = 65536
@@ -179,7 +230,6 @@ class FixedWorkload(Workload):
         return out
 
     def leaf_worst(self, machine, counter):
-        from .emulator import SCRATCH
         arg = lambda i: machine.call("shim_q_arg", i)
         fh = 0
         fal = {f: {"inside": 0, "outside": 0} for f in ("pfc_fal_half_q", "pfc_fal_quarter_q")}

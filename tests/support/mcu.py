@@ -6,18 +6,19 @@ import shutil
 
 import pytest
 
-INSTALL = ("needs the Arm toolchain and unicorn: `apt-get install gcc-arm-none-eabi "
-           "libnewlib-arm-none-eabi` and `pip install unicorn`")
+INSTALL = ("needs the Arm toolchain, unicorn, capstone and pyelftools: `apt-get install gcc-arm-none-eabi "
+           "libnewlib-arm-none-eabi` and `pip install -e '.[mcu]'`")
 
 
 def require_mcu_tools() -> None:
     """Skip the calling test, with install instructions, when a tool is missing."""
     if shutil.which("arm-none-eabi-gcc") is None or shutil.which("arm-none-eabi-objdump") is None:
         pytest.skip("arm-none-eabi-gcc not found; " + INSTALL)
-    try:
-        import unicorn  # noqa: F401
-    except ImportError:
-        pytest.skip("unicorn not installed; " + INSTALL)
+    for module in ("unicorn", "capstone", "elftools"):
+        try:
+            __import__(module)
+        except ImportError:
+            pytest.skip(f"{module} not installed; " + INSTALL)
 
 
 @functools.lru_cache(maxsize=None)
