@@ -2,8 +2,9 @@
 
 ``AdrcController`` (alias ``Tick``) is one control tick over caller-owned C
 structs; ``PARAM_NAMES`` lists its parameters; ``paper_params()`` is the
-Table 3 preset.  The float64 oracle is :mod:`cext.reference` (tests only).
-See docs/kernels.md.
+Table 3 preset (all from :mod:`cext._kernels`, what the firmware runs).  The
+single-kernel entry points of the tests are :mod:`cext._probes`; the kernels'
+float64 oracle is :mod:`lab.kernel_reference`.  See docs/kernels.md.
 """
 from cext._kernels import (  # noqa: F401
     CHANNEL_FIELDS,

@@ -26,6 +26,7 @@ import numpy as np
 
 from prunefc.airframe import Airframe
 from prunefc.attitude import euler_from_quaternion
+from prunefc.conventions import FLAG_DISARMED, SETPOINT_ATTITUDE, SETPOINT_POSITION
 from prunefc.geometry import MIN_SINGULAR_VALUE, min_singular_value, wrench_map_for
 
 from . import params as P
@@ -38,17 +39,6 @@ F32 = np.float32
 
 CONTROLLERS = ("adrc", "pid", "lqr")
 KERNELS = ("float32", "fixed")
-
-#: output flag bits (the low bits are the C kernel's PFC_FLAG_*; see cext/include/pfc.h)
-FLAG_SAT_YAW = 0x01
-FLAG_SAT_RP = 0x02
-FLAG_SAT_THRUST = 0x04
-FLAG_ALLOC_REFUSE = 0x08
-FLAG_TILT_LIMIT = 0x10
-FLAG_DISARMED = 0x20
-
-MODE_POSITION = 0
-MODE_ATTITUDE = 1
 
 #: how finely set_deform samples the servo path when checking conditioning
 _PATH_SAMPLES = 16
@@ -101,7 +91,7 @@ class FlightCore:
         self._values["FC_KERNELS"] = float(KERNELS.index(kernels))
         self.out = CoreOutput()
         self._armed = False
-        self._mode = MODE_POSITION
+        self._mode = SETPOINT_POSITION
         self._sp = np.zeros(4)                   # position target [x, y, z, yaw] or attitude [r, p, y, T]
         self._arm_len_cmd = np.full(4, airframe.arm_length_nominal)
         self._fold_cmd = np.zeros(4)
@@ -163,7 +153,7 @@ class FlightCore:
     def _forward_setpoint(self) -> None:
         if self._adrc is None:
             return
-        if self._mode == MODE_POSITION:
+        if self._mode == SETPOINT_POSITION:
             self._adrc.set_position_target(*(float(v) for v in self._sp))
         else:
             self._adrc.set_attitude_target(*(float(v) for v in self._sp))
@@ -235,8 +225,8 @@ class FlightCore:
         v = (x, y, z, yaw)
         if not all(math.isfinite(float(a)) for a in v):
             return False
-        if self._mode != MODE_POSITION:
-            self._mode = MODE_POSITION
+        if self._mode != SETPOINT_POSITION:
+            self._mode = SETPOINT_POSITION
         self._sp[:] = v
         self._forward_setpoint()
         return True
@@ -249,14 +239,14 @@ class FlightCore:
         tilt = float(self._values["FC_TILT_MAX"])
         if abs(roll) > tilt or abs(pitch) > tilt:
             return False
-        self._mode = MODE_ATTITUDE
+        self._mode = SETPOINT_ATTITUDE
         self._sp[:] = v
         self._forward_setpoint()
         return True
 
     @property
     def mode(self) -> int:
-        """MODE_POSITION or MODE_ATTITUDE."""
+        """SETPOINT_POSITION or SETPOINT_ATTITUDE."""
         return self._mode
 
     @property
@@ -357,7 +347,7 @@ class FlightCore:
             self._baseline.reset()
             self._reset_on_next_tick = False
         euler = euler_from_quaternion(quat)
-        att_sp = tuple(self._sp) if self._mode == MODE_ATTITUDE else None
+        att_sp = tuple(self._sp) if self._mode == SETPOINT_ATTITUDE else None
         wrench = self._baseline.update(pos_ned, vel_ned, euler, omega_body, self._sp[:3], float(self._sp[3]),
                                        self._last_flags, attitude_sp=att_sp)
         speeds, flags, _ = self._allocator.allocate(wrench, arm_lengths, folds)

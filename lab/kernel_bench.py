@@ -30,7 +30,7 @@ def _hover_args():
 def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
     """Median time of one control tick through Cython and of one float64 reference tick."""
     from cext import _kernels as K
-    from cext import reference as R
+    from lab import kernel_reference as R
 
     args = _hover_args()
     result: dict[str, float | int | str] = {}

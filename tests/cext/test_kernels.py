@@ -1,4 +1,4 @@
-"""The float32 C kernels against the float64 reference (cext/reference.py) and closed forms.
+"""The float32 C kernels against the float64 reference (lab/kernel_reference.py) and closed forms.
 
 Every comparison is on >= 100,000 seeded random inputs; tolerances are float32
 rounding bounds derived from the operations each kernel performs (docs/kernels.md).
@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from cext import _kernels as K
-from cext import reference as R
+from cext import _probes as KP
+from lab import kernel_reference as R
 from prunefc import geometry
 
 EPS = float(np.finfo(np.float32).eps)      # 1.19e-7
@@ -41,7 +42,7 @@ def signed_logspace(g, n, lo, hi):
 ])
 def test_trig_error_bound(name, fn, lo, hi, bound):
     x = rng(1).uniform(lo, hi, N).astype(np.float32)
-    err = np.abs(K.trig(name, x).astype(np.float64) - fn(f64(x)))
+    err = np.abs(KP.trig(name, x).astype(np.float64) - fn(f64(x)))
     assert err.max() <= bound, f"{name}: max abs error {err.max():.3g} > {bound}"
 
 
@@ -49,15 +50,15 @@ def test_atan2_all_quadrants():
     g = rng(2)
     y = g.normal(size=N).astype(np.float32)
     x = g.normal(size=N).astype(np.float32)
-    err = np.abs(K.trig("atan2", y, x).astype(np.float64) - np.arctan2(f64(y), f64(x)))
+    err = np.abs(KP.trig("atan2", y, x).astype(np.float64) - np.arctan2(f64(y), f64(x)))
     assert err.max() <= 4e-7
     # every quadrant and both axes
     edge = np.array([0.0, 1.0, 0.0, -1.0, 0.0], np.float32), np.array([1.0, 0.0, -1.0, 0.0, 0.0], np.float32)
-    np.testing.assert_allclose(K.trig("atan2", *edge), [0.0, math.pi / 2, math.pi, -math.pi / 2, 0.0], atol=3e-7)
+    np.testing.assert_allclose(KP.trig("atan2", *edge), [0.0, math.pi / 2, math.pi, -math.pi / 2, 0.0], atol=3e-7)
 
 
 # ------------------------------------------------------------------ fal
-@pytest.mark.parametrize("alpha,kernel,ops", [(0.5, K.fal_half, 3), (0.25, K.fal_quarter, 5)])
+@pytest.mark.parametrize("alpha,kernel,ops", [(0.5, KP.fal_half, 3), (0.25, KP.fal_quarter, 5)])
 def test_fal_matches_reference_both_branches(alpha, kernel, ops):
     g = rng(3)
     e = signed_logspace(g, N, -6.0, 3.0)
@@ -75,10 +76,10 @@ def test_fal_is_continuous_with_finite_slope_at_zero():
     """Erratum 2: Han's fal is linear (slope delta^(alpha-1)) near 0, continuous at |e| = delta."""
     d = np.float32(0.004)
     e = np.array([1e-7, -1e-7, d, np.nextafter(d, np.float32(1))], np.float32)
-    h = K.fal_half(e, d)
+    h = KP.fal_half(e, d)
     np.testing.assert_allclose(h[:2], e[:2] / math.sqrt(d), rtol=1e-6)
     assert abs(h[2] - h[3]) < 1e-5
-    q = K.fal_quarter(e, d)
+    q = KP.fal_quarter(e, d)
     np.testing.assert_allclose(q[:2], e[:2] / d ** 0.75, rtol=1e-6)
     assert abs(q[2] - q[3]) < 1e-5
 
@@ -108,13 +109,13 @@ def fhan_tolerance(x1, x2, r, h):
 
 def test_fhan_matches_reference_every_branch():
     x1, x2, r, h = fhan_inputs(4)
-    c = K.fhan(x1, x2, r, h).astype(np.float64)
+    c = KP.fhan(x1, x2, r, h).astype(np.float64)
     ref = np.array([R.fhan(*v) for v in zip(f64(x1), f64(x2), f64(r), f64(h))])
     branch = np.array([R.fhan_branch(*v) for v in zip(f64(x1), f64(x2), f64(r), f64(h))])
     counts = np.bincount(branch, minlength=4)
     assert (counts > N // 50).all(), f"branch coverage {counts}"
     # the C takes the same branch as the reference on (almost) every input
-    assert (K.fhan_branch(x1, x2, r, h) == branch).mean() > 0.999
+    assert (KP.fhan_branch(x1, x2, r, h) == branch).mean() > 0.999
     tol = fhan_tolerance(x1, x2, r, h)
     ratio = np.abs(c - ref) / tol
     assert ratio.max() <= 1.0, f"worst error {ratio.max():.2f} x bound"
@@ -123,16 +124,16 @@ def test_fhan_matches_reference_every_branch():
 
 def test_fhan_two_forms_agree():
     x1, x2, r, h = fhan_inputs(5)
-    han = K.fhan(x1, x2, r, h, form="han").astype(np.float64)
-    fsg = K.fhan(x1, x2, r, h, form="fsg").astype(np.float64)
+    han = KP.fhan(x1, x2, r, h, form="han").astype(np.float64)
+    fsg = KP.fhan(x1, x2, r, h, form="fsg").astype(np.float64)
     ref_fsg_domain = 2.0 * fhan_tolerance(x1, x2, r, h)
     assert (np.abs(han - fsg) <= ref_fsg_domain).all()
 
 
 def test_fhan_is_odd_and_saturates():
     x1, x2, r, h = fhan_inputs(6)
-    np.testing.assert_array_equal(K.fhan(-x1, -x2, r, h), -K.fhan(x1, x2, r, h))
-    big = K.fhan(np.float32(1e3), np.float32(0.0), np.float32(2.0), np.float32(0.01))
+    np.testing.assert_array_equal(KP.fhan(-x1, -x2, r, h), -KP.fhan(x1, x2, r, h))
+    big = KP.fhan(np.float32(1e3), np.float32(0.0), np.float32(2.0), np.float32(0.01))
     assert big == -2.0
 
 
@@ -153,7 +154,7 @@ def test_td_step_response_overshoot_and_settling(step, r):
     assert over <= r * h * h + 1e-12
     assert np.abs(ref[t >= t_settle] - step).max() <= r * h * h + 1e-12
     # float32 C: the same plus the rounding of n additions v1 += h v2 (half an ulp of |S| each)
-    c1, _ = K.td_run(np.full(n, step, np.float32), r, h, h)
+    c1, _ = KP.td_run(np.full(n, step, np.float32), r, h, h)
     slack = r * h * h + int(t_settle / h) * 0.5 * float(np.spacing(np.float32(abs(step))))
     assert np.max((c1 - step) * np.sign(step)) <= slack
     assert np.abs(c1[t >= t_settle] - step).max() <= slack
@@ -168,7 +169,7 @@ def test_td_step_matches_reference():
     v = g.normal(size=N).astype(np.float32)
     v1 = (f64(v) + f64(x1)).astype(np.float32)
     dt = 0.001
-    c1, c2 = K.td_step_many(v1, x2, v, r, h, dt)
+    c1, c2 = KP.td_step_many(v1, x2, v, r, h, dt)
     ref = np.array([R.td_step(a, b, c, rr, hh, float(np.float32(dt)))
                     for a, b, c, rr, hh in zip(f64(v1), f64(x2), f64(v), f64(r), f64(h))])
     # the error of v1 - v enters fhan like an error of x1
@@ -184,7 +185,7 @@ def test_td_c_follows_reference_on_random_reference():
     error stays a small fraction of the signal, it does not grow without bound.)"""
     g = rng(7)
     v = (np.cumsum(g.normal(size=5000)) * 0.01).astype(np.float32)
-    c1, c2 = K.td_run(v, 5.81, 0.001, 0.001)
+    c1, c2 = KP.td_run(v, 5.81, 0.001, 0.001)
     v1 = v2 = 0.0
     r1 = np.empty(v.size)
     for k, vk in enumerate(f64(v)):
@@ -205,7 +206,7 @@ def test_eso_step_matches_reference():
     err = signed_logspace(g, N, -5, 1)
     u = g.normal(size=N).astype(np.float32)
     b1, b2, b3 = 1000.0, 17380.0, 133820.0
-    out = K.eso_step_many(z, err, u, b1, b2, b3, 0.98, 0.004, 0.001).astype(np.float64)
+    out = KP.eso_step_many(z, err, u, b1, b2, b3, 0.98, 0.004, 0.001).astype(np.float64)
     b1, b2, b3 = (float(np.float32(v)) for v in (b1, b2, b3))
     ref = np.array([R.eso_step(zz, e, uu, b1, b2, b3, float(np.float32(0.98)), float(np.float32(0.004)),
                                float(np.float32(0.001)))
@@ -240,7 +241,7 @@ def test_eso_estimates_disturbance_of_double_integrator(kind):
         tol = 0.10 * 1.5
     # the ESO sees y_k and the input applied over the previous step
     u_prev = np.concatenate([[0.0], u[:-1]])
-    z = K.eso_run(y, u_prev, b1, b2, b3, b, delta, dt)
+    z = KP.eso_run(y, u_prev, b1, b2, b3, b, delta, dt)
     # row k of z is the estimate after the step that used y[k], i.e. the prediction for t[k+1]
     late = t[:-1] >= 1.0
     err = np.abs(z[:-1][late, 2] - d[1:][late])
@@ -260,7 +261,7 @@ def test_nlsef_matches_reference():
     e2 = signed_logspace(g, N, -4, 1)
     z3 = g.normal(size=N).astype(np.float32)
     for pd in (False, True):
-        c = K.nlsef_many(e1, e2, 7.0, 4.0, 1.0, 45.9, 25.0, z3, 1.84, pd).astype(np.float64)
+        c = KP.nlsef_many(e1, e2, 7.0, 4.0, 1.0, 45.9, 25.0, z3, 1.84, pd).astype(np.float64)
         cc, rr, hh, k1, k2, b = (float(np.float32(v)) for v in (7.0, 4.0, 1.0, 45.9, 25.0, 1.84))
         u0 = (np.array([R.nlsef_pd(a, bb, k1, k2) for a, bb in zip(f64(e1), f64(e2))]) if pd else
               np.array([R.nlsef_fhan(a, bb, cc, rr, hh) for a, bb in zip(f64(e1), f64(e2))]))
@@ -268,7 +269,7 @@ def test_nlsef_matches_reference():
         scale = (np.abs(f64(e1)) * 64 + np.abs(f64(e2)) * 64 + np.abs(f64(z3)) + 4.0) / b
         assert (np.abs(c - ref) <= 16 * EPS * scale).all(), f"pd={pd}"
     # sign (erratum 4): a positive tracking error gives a positive control
-    assert K.nlsef_many(np.float32([0.1]), np.float32([0.0]), 7, 4, 1, 0, 0, np.float32([0.0]), 1.0, False)[0] > 0
+    assert KP.nlsef_many(np.float32([0.1]), np.float32([0.0]), 7, 4, 1, 0, 0, np.float32([0.0]), 1.0, False)[0] > 0
 
 
 # ------------------------------------------------------------------ eq. 30 and W
@@ -280,7 +281,7 @@ def random_quats(g, n):
 
 def test_euler_from_quat_matches_reference():
     q = random_quats(rng(10), N)
-    c = K.euler_from_quat(q).astype(np.float64)
+    c = KP.euler_from_quat(q).astype(np.float64)
     ref = np.array([R.euler_from_quat(v) for v in f64(q)])
     d = c - ref
     d[:, [0, 2]] = (d[:, [0, 2]] + np.pi) % (2 * np.pi) - np.pi   # +-pi are the same angle
@@ -294,7 +295,7 @@ def test_euler_from_quat_matches_reference():
 def test_attitude_sines_from_quaternion_match_reference_angles():
     """The tick takes sin/cos of roll, pitch, yaw from the rotation matrix (no trig)."""
     q = random_quats(rng(19), N)
-    sc = K.att_trig_from_quat(q).astype(np.float64)
+    sc = KP.att_trig_from_quat(q).astype(np.float64)
     eul = np.array([R.euler_from_quat(v) for v in f64(q)])
     ref = np.column_stack([np.sin(eul[:, 0]), np.cos(eul[:, 0]), np.sin(eul[:, 1]), np.cos(eul[:, 1]),
                            np.sin(eul[:, 2]), np.cos(eul[:, 2])])
@@ -306,7 +307,7 @@ def test_attitude_sines_from_quaternion_match_reference_angles():
     assert np.abs(sc[:, 2] - ref[:, 2]).max() < 1e-6
     for a, b in ((0, 1), (4, 5)):
         assert np.abs(sc[:, a] ** 2 + sc[:, b] ** 2 - 1.0).max() < 1e-6
-    lock = K.att_trig_from_quat(np.array([[math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]], np.float32))[0]
+    lock = KP.att_trig_from_quat(np.array([[math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]], np.float32))[0]
     np.testing.assert_allclose(lock, [0.0, 1.0, 1.0, 0.0, 0.0, 1.0], atol=1e-3)
 
 
@@ -316,7 +317,7 @@ def test_virtual_to_thrust_matches_reference_and_reconstructs_force():
     u = np.column_stack([g.normal(size=n) * 3, g.normal(size=n) * 3, g.normal(size=n) * 4]).astype(np.float32)
     psi = g.uniform(-np.pi, np.pi, n).astype(np.float32)
     m, grav, tt, mu = 37.06, 9.76, math.tan(0.5), 1.0
-    out, used, lim = K.virtual_to_thrust(u, psi, m, grav, tt, mu)
+    out, used, lim = KP.virtual_to_thrust(u, psi, m, grav, tt, mu)
     m32, g32, tt32, mu32 = (float(np.float32(v)) for v in (m, grav, tt, mu))
     refs = [R.virtual_to_thrust(uu, p, m32, g32, tt32, mu32) for uu, p in zip(f64(u), f64(psi))]
     ref = np.array([r[0] for r in refs])
@@ -342,10 +343,10 @@ def test_moments_from_virtual_and_back():
     u = (g.normal(size=(N, 3)) * 2).astype(np.float32)
     eul = np.column_stack([g.uniform(-1, 1, N), g.uniform(-1.2, 1.2, N), g.uniform(-3, 3, N)]).astype(np.float32)
     inertia = np.array([16.38, 16.38, 30.65], np.float32)
-    M = K.moments_from_virtual(u, eul, inertia).astype(np.float64)
+    M = KP.moments_from_virtual(u, eul, inertia).astype(np.float64)
     ref = np.array([R.moments_from_virtual(a, e, f64(inertia)) for a, e in zip(f64(u), f64(eul))])
     assert np.abs(M - ref).max() <= 16 * EPS * (np.abs(ref).max())
-    back = K.moments_from_virtual(M.astype(np.float32), eul, inertia, inverse=True).astype(np.float64)
+    back = KP.moments_from_virtual(M.astype(np.float32), eul, inertia, inverse=True).astype(np.float64)
     assert np.abs(back - f64(u)).max() < 1e-4 * np.abs(f64(u)).max()
     # independent oracle: Euler-angle acceleration from body angular acceleration at zero rates
     # is W Omega_dot with Omega_dot = I^-1 M
@@ -416,7 +417,7 @@ def saturate_at_hover(U):
     C = K.wrench_map(np.full(4, 0.2, np.float32), np.zeros(4, np.float32), KF, KM)
     _, inv = K.alloc_invert(C, KF, KM, LREF, 0.0)
     n2, flags = K.alloc_saturate(inv, U, KF, KM, LREF, 0.0, 1800.0 ** 2)
-    return n2, flags, K.wrench_apply(C[None] if C.ndim == 2 else C, n2)[0]
+    return n2, flags, KP.wrench_apply(C[None] if C.ndim == 2 else C, n2)[0]
 
 
 def test_saturation_sacrifices_yaw_first():

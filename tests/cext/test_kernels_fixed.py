@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 
 from cext import _kernels as K
-from cext import reference as R
+from cext import _probes as KP
+from lab import kernel_reference as R
 
 N = 100_000
 NF = len(K.CHANNEL_FIELDS)
 PAPER = K.paper_params()
-QP = K.QParams(PAPER)
-FB = {0: K.QP, 1: K.QP, 2: K.QP, 3: K.QA, 4: K.QA, 5: K.QA}
+QP = KP.QParams(PAPER)
+FB = {0: KP.QP, 1: KP.QP, 2: KP.QP, 3: KP.QA, 4: KP.QA, 5: KP.QA}
 
 
 def rng(seed):
@@ -31,7 +32,7 @@ def gain(ch, field, params=PAPER):
 
 def q_round(x, fb):
     """x rounded to Q fb, as float64 (what the fixed kernel actually sees)."""
-    return K.from_q(K.to_q(x, fb), fb)
+    return KP.from_q(KP.to_q(x, fb), fb)
 
 
 def test_paper_preset_is_representable():
@@ -45,25 +46,25 @@ def test_isqrt64_is_exact_floor():
                         sq, sq - np.uint64(1), np.arange(0, 1000, dtype=np.uint64),
                         np.array([2 ** 64 - 1, 2 ** 62, 2 ** 62 - 1, 2 ** 32 - 1, 2 ** 32, 2 ** 32 + 1,
                                   (2 ** 32 - 1) ** 2 - 1, (2 ** 32 - 1) ** 2], dtype=np.uint64)])
-    got = K.isqrt64(v)
+    got = KP.isqrt64(v)
     want = np.array([math.isqrt(int(x)) for x in v])
     np.testing.assert_array_equal(got.astype(object), want)
 
 
 @pytest.mark.parametrize("name,fn,bound", [("sin", np.sin, 1e-8), ("cos", np.cos, 1e-8)])
 def test_sin_cos_q(name, fn, bound):
-    xq = K.to_q(rng(2).uniform(-100.0, 100.0, N), K.QA)
-    err = np.abs(K.from_q(K.trig_q(name, xq), K.QT) - fn(K.from_q(xq, K.QA)))
+    xq = KP.to_q(rng(2).uniform(-100.0, 100.0, N), KP.QA)
+    err = np.abs(KP.from_q(KP.trig_q(name, xq), KP.QT) - fn(KP.from_q(xq, KP.QA)))
     assert err.max() <= bound
 
 
 def test_atan2_and_asin_q():
     g = rng(3)
-    yq, xq = K.to_q(g.normal(size=N), K.QA), K.to_q(g.normal(size=N), K.QA)
-    ref = np.arctan2(K.from_q(yq, K.QA), K.from_q(xq, K.QA))
-    assert np.abs(K.from_q(K.trig_q("atan2", yq, xq), K.QA) - ref).max() <= 6e-8    # one Q24 step
-    aq = K.to_q(g.uniform(-1, 1, N), K.QT)
-    assert np.abs(K.from_q(K.trig_q("asin", aq), K.QA) - np.arcsin(K.from_q(aq, K.QT))).max() <= 6e-8
+    yq, xq = KP.to_q(g.normal(size=N), KP.QA), KP.to_q(g.normal(size=N), KP.QA)
+    ref = np.arctan2(KP.from_q(yq, KP.QA), KP.from_q(xq, KP.QA))
+    assert np.abs(KP.from_q(KP.trig_q("atan2", yq, xq), KP.QA) - ref).max() <= 6e-8    # one Q24 step
+    aq = KP.to_q(g.uniform(-1, 1, N), KP.QT)
+    assert np.abs(KP.from_q(KP.trig_q("asin", aq), KP.QA) - np.arcsin(KP.from_q(aq, KP.QT))).max() <= 6e-8
 
 
 @pytest.mark.parametrize("ch", [0, 2, 3, 5])
@@ -74,10 +75,10 @@ def test_fal_q_within_bound(ch, alpha, lsb):
     fb = FB[ch]
     g = rng(4 + ch)
     e = g.choice([-1, 1], N) * 10.0 ** g.uniform(-6, 1.5, N)
-    eq = K.to_q(e, fb)
-    ee = K.from_q(eq, fb)
+    eq = KP.to_q(e, fb)
+    ee = KP.from_q(eq, fb)
     delta = float(q_round(np.float32(gain(ch, "delta")), fb))
-    got = K.from_q(K.fal_q(eq, QP, ch, alpha), fb)
+    got = KP.from_q(KP.fal_q(eq, QP, ch, alpha), fb)
     ref = np.array([R.fal(v, alpha, delta) for v in ee])
     inside = np.abs(ee) <= delta
     assert 0.05 < inside.mean() < 0.95
@@ -89,7 +90,7 @@ def fhan_sample(g, r, h, fb):
     x1 = g.choice([-1, 1], N) * d0 * 10.0 ** g.uniform(-1, 4, N)
     x2 = g.normal(size=N) * r * h * 10.0 ** g.uniform(-1, 2, N)
     lim = 2.0 ** (31 - fb) * 0.5
-    return K.to_q(np.clip(x1, -lim, lim), fb), K.to_q(np.clip(x2, -lim, lim), fb)
+    return KP.to_q(np.clip(x1, -lim, lim), fb), KP.to_q(np.clip(x2, -lim, lim), fb)
 
 
 @pytest.mark.parametrize("ch,which", [(0, "td"), (2, "td"), (3, "td"), (5, "td"), (0, "nl"), (3, "nl")])
@@ -99,8 +100,8 @@ def test_fhan_q_within_bound(ch, which):
     r = float(np.float32(gain(ch, "td_r" if which == "td" else "nl_r")))
     h = float(np.float32(gain(ch, "td_h" if which == "td" else "nl_h")))
     x1q, x2q = fhan_sample(rng(10 + ch), r, h, fb)
-    a, b = K.from_q(x1q, fb), K.from_q(x2q, fb)
-    got = K.from_q(K.fhan_q(x1q, x2q, QP, ch, which), fb)
+    a, b = KP.from_q(x1q, fb), KP.from_q(x2q, fb)
+    got = KP.from_q(KP.fhan_q(x1q, x2q, QP, ch, which), fb)
     ref = np.array([R.fhan(u, v, r, h) for u, v in zip(a, b)])
     br = np.bincount([R.fhan_branch(u, v, r, h) for u, v in zip(a, b)], minlength=4)
     assert (br > N // 200).all(), br
@@ -116,8 +117,8 @@ def test_td_q_step_oracle(step, ch):
     t_settle = 2.0 * math.sqrt(abs(step) / r) + 3.0 * h
     n = int((t_settle + 1.0) / 0.001)
     t = np.arange(1, n + 1) * 0.001
-    v1, _ = K.td_run_q(np.full(n, K.to_q(step, fb), np.int32), QP, ch)
-    v1 = K.from_q(v1, fb)
+    v1, _ = KP.td_run_q(np.full(n, KP.to_q(step, fb), np.int32), QP, ch)
+    v1 = KP.from_q(v1, fb)
     slack = r * h * h + int(t_settle / 0.001) * 0.5 * 2.0 ** -fb + 2.0 ** -fb
     assert np.max((v1 - step) * np.sign(step)) <= slack
     assert np.abs(v1[t >= t_settle] - step).max() <= slack
@@ -132,7 +133,7 @@ def test_eso_q_estimates_disturbance(kind):
     for f, v in dict(beta01=3 * w, beta02=3 * w ** 2 * math.sqrt(delta), beta03=w ** 3 * delta ** 0.75,
                      b=b, delta=delta).items():
         params[ch * NF + K.CHANNEL_FIELDS.index(f)] = v
-    qp = K.QParams(params)
+    qp = KP.QParams(params)
     t = np.arange(1, 3001) * dt
     u = 0.5 * np.sin(3.0 * t)
     y = b * 0.5 * (t / 3.0 - np.sin(3.0 * t) / 9.0)
@@ -143,7 +144,7 @@ def test_eso_q_estimates_disturbance(kind):
         d, tol = 1.5 * np.sin(t), 0.10 * 1.5
         y = y + 1.5 * (t - np.sin(t))
     u_prev = np.concatenate([[0.0], u[:-1]])
-    z = K.from_q(K.eso_run_q(K.to_q(y, K.QP), K.to_q(u_prev, K.QP), qp, ch), K.QP)
+    z = KP.from_q(KP.eso_run_q(KP.to_q(y, KP.QP), KP.to_q(u_prev, KP.QP), qp, ch), KP.QP)
     late = t[:-1] >= 1.0
     assert np.abs(z[:-1][late, 2] - d[1:][late]).max() <= tol
     assert np.abs(z[:-1][late, 0] - y[1:][late]).max() < 1e-3
@@ -153,11 +154,11 @@ def test_eso_q_estimates_disturbance(kind):
 def test_nlsef_q_within_bound(ch):
     fb = FB[ch]
     g = rng(20 + ch)
-    e1 = K.to_q(g.choice([-1, 1], N) * 10.0 ** g.uniform(-4, 1, N), fb)
-    e2 = K.to_q(g.choice([-1, 1], N) * 10.0 ** g.uniform(-4, 1, N), fb)
-    z3 = K.to_q(g.normal(size=N), fb)
-    got = K.from_q(K.nlsef_q(e1, e2, z3, QP, ch), fb)
-    a, b, z = K.from_q(e1, fb), K.from_q(e2, fb), K.from_q(z3, fb)
+    e1 = KP.to_q(g.choice([-1, 1], N) * 10.0 ** g.uniform(-4, 1, N), fb)
+    e2 = KP.to_q(g.choice([-1, 1], N) * 10.0 ** g.uniform(-4, 1, N), fb)
+    z3 = KP.to_q(g.normal(size=N), fb)
+    got = KP.from_q(KP.nlsef_q(e1, e2, z3, QP, ch), fb)
+    a, b, z = KP.from_q(e1, fb), KP.from_q(e2, fb), KP.from_q(z3, fb)
     bb = float(np.float32(gain(ch, "b")))
     if ch == 2:
         k1, k2 = float(np.float32(gain(ch, "k1"))), float(np.float32(gain(ch, "k2")))
@@ -183,7 +184,7 @@ def test_alloc_q_reproduces_wrench_and_refuses_singular():
     n2 = g.uniform(0.6, 1.4, (n, 4)) * 1.43e6
     C = np.array([R.wrench_map(l, f, kf, km) for l, f in zip(lengths, folds)])
     U = np.einsum("nij,nj->ni", C, n2)
-    guard, w, flags, W = K.alloc_q(lengths, folds, U, QP)
+    guard, w, flags, W = KP.alloc_q(lengths, folds, U, QP)
     guard_ref = np.array([R.guard_measure(c, kf, km, 0.2) for c in C])
     assert np.abs(guard - guard_ref).max() < 2e-4
     ok = flags >= 0
@@ -193,5 +194,5 @@ def test_alloc_q_reproduces_wrench_and_refuses_singular():
     assert np.abs(W[ok, 1:3] - U[ok, 1:3]).max() < 2e-3 / np.sqrt(guard[ok].min())
     assert np.abs(W[ok, 3] - U[ok, 3]).max() < 2e-3
     sing = np.radians([[45, -45, 45, -45], [44.5, -44.5, 44.5, -44.5], [-45, 45, -45, 45]])
-    gs, _, fs, _ = K.alloc_q(np.full((3, 4), 0.2), sing, np.tile(U[0], (3, 1)), QP)
+    gs, _, fs, _ = KP.alloc_q(np.full((3, 4), 0.2), sing, np.tile(U[0], (3, 1)), QP)
     assert (fs == -1).all() and (gs < 0.006).all()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cext import _kernels as K
-from cext import reference as R
+from lab import kernel_reference as R
 
 
 def euler_to_quat(r: float, p: float, y: float) -> np.ndarray:

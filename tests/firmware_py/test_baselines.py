@@ -14,6 +14,7 @@ import pytest
 from firmware_py import alloc, lqr, pid
 from firmware_py import params as P
 from prunefc.airframe import load_airframe
+from prunefc.conventions import FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_SAT_YAW, FLAG_SATURATED, FLAG_TILT_LIMIT
 from prunefc.geometry import wrench_map_for
 from sim_bridge.plant import quaternion_from_euler, rotation_matrix
 
@@ -57,10 +58,10 @@ def random_arm_state(rng):
     return lengths, folds
 
 
-@pytest.mark.parametrize("use_c", [True, False])
-def test_allocation_reproduces_the_wrench_when_unsaturated(use_c):
+def test_allocation_reproduces_the_wrench_when_unsaturated():
+    pytest.importorskip("cext._kernels")        # the baselines allocate through the C kernels
     rng = np.random.default_rng(2)
-    a = alloc.Allocator(AF, use_c=use_c)
+    a = alloc.Allocator(AF)
     exact = 0
     for _ in range(300):
         lengths, folds = random_arm_state(rng)
@@ -68,47 +69,46 @@ def test_allocation_reproduces_the_wrench_when_unsaturated(use_c):
         speeds, flags, achieved = a.allocate(w, lengths, folds)
         if flags == 0:
             exact += 1
-            # oracle: the shared wrench map (float64) applied to the squared speeds
+            # oracle: the shared wrench map (float64) applied to the squared speeds; the C inverts in float32
             got = wrench_map_for(AF, lengths, folds) @ speeds**2
-            tol = 1e-9 if a.backend == "reference" else 2e-5
+            tol = 2e-5
             assert got[0] == pytest.approx(w[0], rel=tol)
             assert got[1:] == pytest.approx(w[1:], abs=tol * w[0])
     assert exact > 250
 
 
-@pytest.mark.parametrize("use_c", [True, False])
-def test_allocation_priority_drops_yaw_before_roll_pitch_before_thrust(use_c):
-    a = alloc.Allocator(AF, use_c=use_c)
+def test_allocation_priority_drops_yaw_before_roll_pitch_before_thrust():
+    pytest.importorskip("cext._kernels")
+    a = alloc.Allocator(AF)
     lengths, folds = np.full(4, 0.2), np.zeros(4)
-    tol = 1e-9 if a.backend == "reference" else 2e-5
+    tol = 2e-5      # float32 kernels
     # a huge yaw request: thrust and roll/pitch survive, yaw is cut but keeps its sign
     w = np.array([AF.total_mass * G, 3.0, -2.0, 50.0])
     speeds, flags, ach = a.allocate(w, lengths, folds)
-    assert flags == alloc.SAT_YAW
+    assert flags == FLAG_SAT_YAW
     assert ach[0] == pytest.approx(w[0], rel=tol)
     assert ach[1:3] == pytest.approx(w[1:3], abs=tol * w[0])
     assert 0.0 < ach[3] < w[3]
     # a huge roll request: thrust survives, roll/pitch scaled together (direction kept)
     w = np.array([AF.total_mass * G, 400.0, 200.0, 0.0])
     speeds, flags, ach = a.allocate(w, lengths, folds)
-    assert flags & alloc.SAT_RP and not flags & alloc.SAT_THRUST
+    assert flags & FLAG_SAT_RP and not flags & FLAG_SAT_THRUST
     assert ach[0] == pytest.approx(w[0], rel=tol)
     assert ach[1] / ach[2] == pytest.approx(2.0, rel=1e-3)
     assert np.all(speeds <= AF.speed_max * (1 + 1e-6)) and np.all(speeds >= AF.speed_min)
     # more thrust than the rotors have: all at top speed at most
     speeds, flags, _ = a.allocate(np.array([5000.0, 0, 0, 0]), lengths, folds)
-    assert flags & alloc.SAT_THRUST and np.allclose(speeds, AF.speed_max, rtol=1e-6)
+    assert flags & FLAG_SAT_THRUST and np.allclose(speeds, AF.speed_max, rtol=1e-6)
 
 
 def test_baselines_allocate_exactly_like_the_adrc_tick():
     """Same C kernels as pfc_tick: the tick's own achieved wrench is what the baseline allocator produces."""
-    k = pytest.importorskip("cext._kernels")
+    pytest.importorskip("cext._kernels")
     from firmware_py.core import FlightCore
     core = FlightCore(AF)
     core.set_position_target(0.3, -0.2, -2.5, 0.1)
     core.arm()
-    a = alloc.Allocator(AF, use_c=True)
-    assert a.backend == "c"
+    a = alloc.Allocator(AF)
     f = np.float32
     lengths = np.array([0.17, 0.22, 0.2, 0.24], f)
     folds = np.radians(np.array([10.0, -20.0, 5.0, 30.0])).astype(f)
@@ -117,7 +117,7 @@ def test_baselines_allocate_exactly_like_the_adrc_tick():
     for t in range(30):
         out = core.tick(t * 1000, *meas)
     speeds, flags, _ = a.allocate(out.wrench.astype(float), lengths, folds)
-    assert flags == out.flags & 0x07
+    assert flags == out.flags & FLAG_SATURATED
     assert np.allclose(speeds, out.rotor_speed_cmd, rtol=1e-6, atol=1e-3)
 
 
@@ -179,7 +179,7 @@ def test_pid_integrators_are_clamped_and_frozen_when_saturated():
     assert np.all(np.abs(c.vel_int) <= v["PID_ACC_IMAX"] + 1e-12)
     assert np.all(np.abs(c.rate_int) <= v["PID_AACC_IMAX"] + 1e-12)
     frozen = c.vel_int.copy()
-    c.update((0, 0, 0), (0, 0, 0), (0.0, 0.0, 0.0), (0, 0, 0), -far, 1.0, 0x04 | 0x10)   # thrust + tilt saturated
+    c.update((0, 0, 0), (0, 0, 0), (0.0, 0.0, 0.0), (0, 0, 0), -far, 1.0, FLAG_SAT_THRUST | FLAG_TILT_LIMIT)
     assert np.array_equal(c.vel_int, frozen)
 
 

@@ -9,10 +9,11 @@ import pytest
 
 from firmware_py import params as P
 from prunefc.airframe import load_airframe
+from prunefc.conventions import FLAG_DISARMED, SETPOINT_ATTITUDE, SETPOINT_POSITION
 from prunefc.geometry import MIN_SINGULAR_VALUE, min_singular_value, wrench_map_for
 
 kernels = pytest.importorskip("cext._kernels", reason="cext not built (make setup)")
-from firmware_py.core import FLAG_DISARMED, FlightCore  # noqa: E402
+from firmware_py.core import FlightCore  # noqa: E402
 
 AF = load_airframe("paper")
 F32 = np.float32
@@ -213,12 +214,12 @@ def test_tick_reuses_its_output_buffers_and_does_not_grow_memory():
 def test_attitude_target_validation():
     core = FlightCore(AF)
     assert core.set_attitude_target(0.1, -0.1, 0.0, 300.0)
-    assert core.mode == 1
+    assert core.mode == SETPOINT_ATTITUDE
     assert not core.set_attitude_target(float("nan"), 0.0, 0.0, 300.0)
     assert not core.set_attitude_target(0.0, 0.0, 0.0, -1.0)
     assert not core.set_attitude_target(1.0, 0.0, 0.0, 300.0)      # beyond FC_TILT_MAX (30 deg)
     assert core.setpoint.tolist() == pytest.approx([0.1, -0.1, 0.0, 300.0])
-    assert core.set_position_target(0, 0, -2, 0) and core.mode == 0
+    assert core.set_position_target(0, 0, -2, 0) and core.mode == SETPOINT_POSITION
     assert not core.set_position_target(0, float("inf"), -2, 0)
 
 
@@ -276,12 +277,11 @@ def test_guard_threshold_matches_the_svd_everywhere_on_a_sweep():
         assert ok_all == (sv >= MIN_SINGULAR_VALUE)
 
 
-def test_core_flag_bits_are_the_c_kernels_own():
-    """FlightCore keeps a copy of the kernel's PFC_FLAG_* bits (it must import without the build); they must agree."""
-    kernels = pytest.importorskip("cext._kernels")
-    from firmware_py import core as fc
-
-    for name in ("FLAG_SAT_YAW", "FLAG_SAT_RP", "FLAG_SAT_THRUST", "FLAG_ALLOC_REFUSE", "FLAG_TILT_LIMIT",
-                 "FLAG_DISARMED"):
-        assert getattr(fc, name) == getattr(kernels, name), name
-    assert fc.MODE_POSITION == kernels.MODE_POSITION
+def test_core_speaks_the_c_kernels_numbers():
+    """The core's setpoint kinds and flag bits (prunefc.conventions, so that it imports without
+    the build) are the compiled kernels' own, for the C tick and for a baseline alike."""
+    for controller in ("adrc", "pid"):
+        core = FlightCore(AF, controller=controller)
+        assert core.mode == kernels.MODE_POSITION
+        assert core.tick(0, *hover_meas()).flags & kernels.FLAG_DISARMED
+        assert core.set_attitude_target(0.0, 0.0, 0.0, 300.0) and core.mode == kernels.MODE_ATTITUDE

@@ -1,10 +1,13 @@
-"""Float64 reference of every control kernel and of the whole tick (tests only).
+"""Float64 reference of every control kernel and of the whole tick: the oracle of cext.
 
 One function per equation of the paper's Section 3, with the errata of
 docs/kernels.md applied, written for clarity and not for speed: numpy float64,
 libm trigonometry, ``**`` for powers.  The C kernels (cext/src) are tested
-against these; the wrench map comes from :func:`prunefc.geometry.wrench_map`,
-the project's single definition of C.
+against these (tests/cext) and ``lab.kernel_bench`` times its tick against
+theirs; the firmware never runs it.  The wrench map comes from
+:func:`prunefc.geometry.wrench_map`, the project's single definition of C, and
+the flag bits from :mod:`prunefc.conventions`, which is why it lives here and
+not in cext (which imports nothing of ours).
 """
 from __future__ import annotations
 
@@ -15,6 +18,8 @@ import numpy as np
 
 from prunefc import geometry
 from prunefc.attitude import euler_from_quaternion
+from prunefc.conventions import (FLAG_ALLOC_REFUSE, FLAG_DISARMED, FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_SAT_YAW,
+                                 FLAG_TILT_LIMIT)
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 CHANNEL_FIELDS = ("td_r", "td_h", "delta", "beta01", "beta02", "beta03", "b",
@@ -22,9 +27,6 @@ CHANNEL_FIELDS = ("td_r", "td_h", "delta", "beta01", "beta02", "beta03", "b",
 MODEL_FIELDS = ("dt", "mass", "g", "ixx", "iyy", "izz", "kf", "km", "speed_min",
                 "speed_max", "tilt_max", "min_up_acc", "lever_ref", "guard_min")
 X, Y, Z, ROLL, PITCH, YAW = range(6)
-
-FLAG_SAT_YAW, FLAG_SAT_RP, FLAG_SAT_THRUST = 0x01, 0x02, 0x04
-FLAG_ALLOC_REFUSE, FLAG_TILT_LIMIT, FLAG_DISARMED = 0x08, 0x10, 0x20
 
 
 def sign(x: float) -> float:
