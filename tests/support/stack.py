@@ -9,6 +9,8 @@ import pytest
 
 from lab.launcher import Stack, StackConfig
 
+from .deadlines import DEADLINE_S
+
 
 @contextlib.contextmanager
 def running_stack(tmp_path: Path, **kw):
@@ -17,7 +19,7 @@ def running_stack(tmp_path: Path, **kw):
     kw.setdefault("quiet", False)
     stack = Stack(StackConfig(**kw))
     try:
-        stack.start()
+        stack.start(timeout=DEADLINE_S)
         yield stack
     except BaseException:
         _dump_logs(tmp_path / "logs")

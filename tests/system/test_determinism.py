@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 import pytest
+from support.deadlines import DEADLINE_S
 from support.stack import needs_firmware, running_stack
 
 from gcs import Vehicle
@@ -64,7 +65,7 @@ def test_lockstep_processes_equal_in_process_loop(tmp_path):
     tlog = tmp_path / "sim.tlog"
     with running_stack(tmp_path, sim_args=["--world", str(world), "--duration", str(DURATION)],
                        sim_tlog=str(tlog)) as st:
-        with SimControl(*st.control_addr) as sim, Vehicle(st.endpoints()["gcs_url"]) as v:
+        with SimControl(*st.control_addr) as sim, Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
             assert sim.wait_held(0.1, timeout=60) == 100_000
             v.wait_heartbeat()
             v.arm()

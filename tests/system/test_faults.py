@@ -15,6 +15,7 @@ import subprocess
 import time
 
 import pytest
+from support.deadlines import DEADLINE_S
 from support.stack import needs_firmware, running_stack
 
 from gcs import Vehicle
@@ -29,7 +30,7 @@ pytestmark = [pytest.mark.processes, needs_firmware]
 def test_kill_9_plant_in_flight_firmware_reports_it_and_resynchronises_with_a_new_plant(tmp_path):
     hil_port = free_port(socket.SOCK_STREAM)          # fixed, so the new plant listens where the firmware dials
     with running_stack(tmp_path, hil_port=hil_port, param_file=str(tmp_path / "store")) as st:
-        with Vehicle(st.endpoints()["gcs_url"], timeout=20) as v:
+        with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
             v.wait_heartbeat()
             v.arm()
             v.takeoff(1.0)

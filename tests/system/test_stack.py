@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import pytest
+from support.deadlines import DEADLINE_S
 from support.stack import needs_firmware, running_stack
 
 from gcs import GcsError, Vehicle
@@ -49,12 +50,12 @@ class Recorder:
 
 
 def test_fly_the_mission_through_two_processes(tmp_path):
-    with running_stack(tmp_path) as st, Vehicle(st.endpoints()["gcs_url"], timeout=15) as v, \
+    with running_stack(tmp_path) as st, Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v, \
             SimControl(*st.control_addr) as sim:
         rec = Recorder(v)
         v.wait_heartbeat()
         v.arm()
-        assert v.wait_until(lambda: v.armed, 5, "armed heartbeat")
+        assert v.wait_until(lambda: v.armed, DEADLINE_S, "armed heartbeat")
         v.takeoff(2.0)
         v.goto(*TARGET, tolerance=0.05)
         # hold: 3 s of vehicle time, every sample within 5 cm
@@ -92,7 +93,7 @@ def test_fly_the_mission_through_two_processes(tmp_path):
 
 def test_refusals_answer_right_and_change_nothing(tmp_path):
     m = __import__("gcs.client", fromlist=["_m"])._m
-    with running_stack(tmp_path) as st, Vehicle(st.endpoints()["gcs_url"], timeout=10) as v:
+    with running_stack(tmp_path) as st, Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
         v.wait_heartbeat()
         v.arm()
         v.takeoff(1.0)
@@ -152,8 +153,8 @@ def test_a_picked_port_taken_before_the_firmware_binds_it_is_picked_again(tmp_pa
         monkeypatch.setattr(launcher, "free_port", lambda: next(picks, 0) or free_port())
         with running_stack(tmp_path / "retry") as st:
             assert taken not in (st.gcs_port, st.api_port)
-            with Vehicle(st.endpoints()["gcs_url"]) as v:
-                v.wait_heartbeat(timeout=20)
+            with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
+                v.wait_heartbeat(timeout=DEADLINE_S)
         with pytest.raises(launcher.StackError, match="firmware exited at start"):
             with running_stack(tmp_path / "fixed", api_port=taken, gcs_port=free_port()):
                 pass
@@ -187,7 +188,7 @@ def test_parameters_survive_a_firmware_restart_and_param_files_round_trip(tmp_pa
     store = tmp_path / "params.store"
     with running_stack(tmp_path, param_file=str(store)) as st:
         assert _colocated(st), "a lockstep pair runs on one CPU (lab.placement)"
-        with Vehicle(st.endpoints()["gcs_url"]) as v:
+        with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
             v.wait_heartbeat()
             assert v.param_set("TKO_ALT", 3.25) == 3.25
             assert v.param_get("TKO_ALT") == 3.25
@@ -198,7 +199,7 @@ def test_parameters_survive_a_firmware_restart_and_param_files_round_trip(tmp_pa
         st.stop_firmware()
         st.start_firmware()                                  # a new process, same store (new API port)
         assert _colocated(st), "the restarted firmware joins the sim's CPU"
-        with Vehicle(st.endpoints()["gcs_url"]) as v:
+        with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
             v.wait_heartbeat()
             assert v.param_get("TKO_ALT") == 3.25
             # .param round trip through the script: save, change, load, compare every value
@@ -248,8 +249,8 @@ def test_up_starts_both_and_ctrl_c_leaves_no_orphan(tmp_path):
     lines: list[str] = []
     threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True).start()
     try:
-        with Vehicle(f"udpout:127.0.0.1:{ports[3]}") as v:
-            v.wait_heartbeat(timeout=30)
+        with Vehicle(f"udpout:127.0.0.1:{ports[3]}", timeout=DEADLINE_S) as v:
+            v.wait_heartbeat(timeout=DEADLINE_S)
         text = "".join(lines)
         pids = [int(w) for w in text.split("pid ")[1:3] for w in [w.split(",")[0].split()[0]]]
         assert f"tcp:127.0.0.1:{ports[0]}" in text
@@ -270,7 +271,7 @@ def test_kill_9_firmware_in_flight_plant_falls_then_a_restarted_firmware_reconne
     with running_stack(tmp_path, sim_args=["--on-silence", "freerun", "--watchdog", "0.3"],
                        param_file=str(tmp_path / "store")) as st, SimControl(*st.control_addr) as sim:
         states: list = []
-        with Vehicle(st.endpoints()["gcs_url"]) as v:
+        with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
             v.wait_heartbeat()
             v.param_set("LND_SPEED", 0.7)
             v.arm()
@@ -294,8 +295,8 @@ def test_kill_9_firmware_in_flight_plant_falls_then_a_restarted_firmware_reconne
         assert 0.8 * v_free < vz.max() <= v_free * 1.01
         assert states[-1].position_ned[2] > -0.01, "it reached the ground"
         st.start_firmware()
-        with Vehicle(st.endpoints()["gcs_url"]) as v:
-            v.wait_heartbeat(timeout=20)
+        with Vehicle(st.endpoints()["gcs_url"], timeout=DEADLINE_S) as v:
+            v.wait_heartbeat(timeout=DEADLINE_S)
             assert v.param_get("LND_SPEED") == pytest.approx(0.7, abs=1e-6), "persisted across the crash"
             # Wait on the plant's own clock, not vehicle time: the new firmware's clock is 0 until its first
             # plant state and then jumps to the plant's time, so a vehicle-time sleep can end at once.
