@@ -20,6 +20,13 @@ import math
 
 import numpy as np
 
+from prunefc.conventions import (
+    FLAG_SAT_RP,
+    FLAG_SAT_THRUST,
+    FLAG_SAT_YAW,
+    FLAG_TILT_LIMIT,
+)
+
 
 def wrap_pi(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
@@ -121,10 +128,10 @@ class CascadedPID:
         roll/pitch, bit 2 thrust, bit 4 tilt limit), used for anti-windup.
         ``attitude_sp = (roll, pitch, yaw, thrust)`` bypasses the position loops.
         """
-        sat_yaw = bool(saturation_flags & 0x01)
-        sat_rp = bool(saturation_flags & 0x02)
-        sat_thr = bool(saturation_flags & 0x04)
-        sat_tilt = bool(saturation_flags & 0x10)
+        sat_yaw = bool(saturation_flags & FLAG_SAT_YAW)
+        sat_rp = bool(saturation_flags & FLAG_SAT_RP)
+        sat_thr = bool(saturation_flags & FLAG_SAT_THRUST)
+        sat_tilt = bool(saturation_flags & FLAG_TILT_LIMIT)
         if attitude_sp is None:
             acc = self._velocity_loop(np.asarray(pos, float), np.asarray(vel, float), np.asarray(pos_sp, float),
                                       sat_thr, sat_tilt or sat_rp)

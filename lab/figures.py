@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from prunefc.conventions import SETPOINT_ATTITUDE, SETPOINT_POSITION  # noqa: E402
 from prunefc.scenario import Scenario  # noqa: E402
 
 #: one colour and line style per controller, the same in every figure
@@ -74,7 +75,7 @@ def plot_run(result, scn: Scenario, path, mass: float | None = None) -> Path:
     t = tr.time
     fig, axs = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
     pos, sp = _up(tr.position), _up(tr.setpoint[:, :3])
-    posmode = tr.mode == 0
+    posmode = tr.mode == SETPOINT_POSITION
     for i in range(3):
         line, = axs[0].plot(t, pos[:, i], label=AXES[i])
         axs[0].plot(t[posmode], sp[posmode, i], color=line.get_color(), ls=":", lw=0.8)
@@ -114,7 +115,7 @@ def fig_attitude_step(results: Sequence, scn: Scenario, path) -> Path:
         for i in range(3):
             axs[i].plot(tr.time, np.degrees(tr.euler[:, i]), label=_label(r), **STYLE[r.controller])
     tr = results[0].trajectory
-    att = tr.mode == 1
+    att = tr.mode == SETPOINT_ATTITUDE
     for i in range(3):
         cmd = np.where(att, tr.setpoint[:, i], np.nan)
         axs[i].plot(tr.time, np.degrees(cmd), color="k", lw=0.8, ls=":", label="command")

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from prunefc.airframe import Airframe, load_airframe
+from prunefc.conventions import SETPOINT_POSITION
 from prunefc.scenario import Scenario, load_scenario
 from prunefc.wallclock import SYSTEM, WallClock
 
@@ -212,7 +213,7 @@ def compute_metrics(scn: Scenario, traj, af: Airframe) -> dict[str, float | None
     if t[-1] < t_e:
         return out
     pos = traj.position
-    posmode = traj.mode == 0
+    posmode = traj.mode == SETPOINT_POSITION
     after = t >= t_e - 1e-9
     attitude_scenario = any(e.kind == "attitude" for e in scn.events)
 

@@ -5,7 +5,7 @@
  * remainder in Q30, Taylor polynomials to r^9 / r^10 evaluated in Q30 with
  * 64-bit products.  atan2: ratio in Q30 by one 64-bit division, pi/6 shift
  * above tan(pi/12), Taylor to t^11.  asin(x) = atan2(x, sqrt((1-x)(1+x))).
- * Bounds (tests/test_kernels_fixed.py): sin/cos <= 4e-9 + Q30 rounding,
+ * Bounds (tests/cext/test_kernels_fixed.py): sin/cos <= 4e-9 + Q30 rounding,
  * atan2/asin <= 1.2e-7 rad (dominated by the Q24 output step of 6e-8).
  */
 #include "pfc_q.h"

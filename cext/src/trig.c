@@ -6,7 +6,7 @@
  * truncation error (< 2e-9) is far below float32 rounding.
  * atan: reduced to [0, 1] by 1/x, then to [0, tan(pi/12)] by the pi/6 shift,
  * Taylor to t^11 (truncation < 3e-9).  asin(x) = atan2(x, sqrt((1-x)(1+x))).
- * Measured bounds (tests/test_kernels.py): |err| <= 6e-7 abs on |x| <= 100 rad
+ * Measured bounds (tests/cext/test_kernels.py): |err| <= 6e-7 abs on |x| <= 100 rad
  * for sin/cos, <= 4e-7 rad for atan2/asin.  Valid domain of sin/cos: |x| < 3e4.
  */
 #include "pfc.h"
