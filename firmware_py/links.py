@@ -3,7 +3,7 @@
 Links move bytes and count them; they make no control decision.  Every frame
 that fails to parse (bad CRC, unknown id, truncated, junk bytes between frames)
 is counted in :class:`LinkCounters` and dropped, never raised: a malformed
-frame must not stop the firmware (issue 7).  What the messages mean is decided
+frame must not stop the firmware.  What the messages mean is decided
 in :mod:`firmware_py.app` and :mod:`firmware_py.commands`.
 """
 from __future__ import annotations

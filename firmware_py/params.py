@@ -103,7 +103,7 @@ def _nlsef_from_bandwidth(wc: float, c: float, r: float) -> dict[str, float]:
 # - x/y: wc = 1.25 rad/s with c = 1.3 (step overshoot < 5 %), ESO wo = 4 rad/s (the
 #   attitude loop is their actuator, ~2/8 s of lag, so they must stay slow);
 # - z: PD wc = 3 rad/s (k1 = 9, k2 = 6), ESO wo = 70 rad/s (thrust acts directly; a
-#   fast z ESO follows the gusts, issue 6 eso_corr >= 0.9);
+#   fast z ESO follows the gusts, the wind scenarios' eso_corr >= 0.9);
 # - yaw: wc = 2 rad/s, r = 0.3 rad/s^2 (km/kf = 9.6 mm of lever: weak authority).
 TUNED: dict[str, dict[str, float]] = {
     "X": dict(TDR=0.5, TDH=0.001, B0=1.0, **_eso_from_bandwidth(4.0, 0.05), **_nlsef_from_bandwidth(1.25, 1.3, 2.0)),

@@ -2,7 +2,7 @@
 
 ``inprocess_ticks_per_s`` is closed-loop ticks (FlightCore.tick + the HIL codec
 + one plant step) per wall-clock second, hovering with the ADRC float32 kernels
-and the C plant; the issue asks for at least 20,000 (20x real time at 1 kHz).
+and the C plant; the target is at least 20,000 (20x real time at 1 kHz), so studies run far faster than real time.
 ``core_tick_us`` is FlightCore.tick alone (median of batches), for attribution.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Every function takes plain arrays — time ``t`` (N,), signals (N,) or (N, k) — so
 the same code scores an in-process run and a MAVLink run, and is tested against
-hand-made traces with closed-form answers (tests/test_metrics.py).
+hand-made traces with closed-form answers (tests/lab/test_metrics.py).
 """
 from __future__ import annotations
 

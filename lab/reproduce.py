@@ -9,7 +9,7 @@ table next to float32.
 
 By default every run goes through the real processes in MAVLink lockstep
 (:mod:`lab.runner_mavlink`); ``--transport inprocess`` gives the same
-trajectories in one process (tests/test_runner.py checks they are equal).
+trajectories in one process (tests/lab/test_runner.py checks they are equal).
 """
 from __future__ import annotations
 
@@ -206,7 +206,7 @@ def write_report(results, names, controllers, path: Path, meta: dict, figures: l
             claim = PAPER_CLAIMS.get(name, "") if i == 0 else ""
             lines.append(f"| {name if i == 0 else ''} | {metric} | " + " | ".join(vals) + f" | {fl_txt} | {claim} |")
     rows = floor_rows(results)
-    lines += ["", "## Issue 6 floors (ADRC)", "", "| scenario | kernels | metric | floor | measured | |",
+    lines += ["", "## Acceptance floors (ADRC)", "", "| scenario | kernels | metric | floor | measured | |",
               "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['scenario']} | {r['kernels']} | {r['metric']} | {r['op']} {_fmt(r['bound'], r['metric'])} "

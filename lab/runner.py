@@ -35,7 +35,7 @@ CONTROLLERS = ("adrc", "pid", "lqr")
 KERNELS = ("float32", "fixed")
 TRANSPORTS = ("inprocess", "mavlink")
 
-#: tolerance of the pruning-force recovery: pitch back within this of its reference (issue 6)
+#: tolerance of the pruning-force recovery: pitch back within this of its reference
 PITCH_RECOVERY_TOL_DEG = 0.5
 #: settling band, fraction of the step size (the usual 2 % criterion)
 SETTLING_BAND = 0.02
@@ -63,7 +63,7 @@ class RunResult:
     notes: list[str] = field(default_factory=list)
 
     def to_json(self, extra: bool = False) -> dict[str, Any]:
-        """The JSON record of ``prunefc scenario --json``: exactly the issue's keys (non-finite numbers
+        """The JSON record of ``prunefc scenario --json``: exactly the documented keys (docs/results.md; non-finite numbers
         become null); ``extra`` adds ``quick`` and ``notes`` (reproduce's results.json)."""
         doc = {
             "scenario": self.scenario, "controller": self.controller, "kernels": self.kernels,
@@ -293,7 +293,7 @@ def _attitude_step_metrics(scn: Scenario, traj, out: dict) -> None:
 
 
 # ---------------------------------------------------------------- floors
-#: issue 6 floors for ADRC: (scenario prefix or name, metric, bound, "<" or ">=")
+#: acceptance floors for ADRC (docs/results.md): (scenario prefix or name, metric, bound, "<" or ">=")
 FLOORS: tuple[tuple[str, str, float, str], ...] = (
     ("position-step", "pos_err_final_m", 0.02, "<"),
     ("position-step", "overshoot_pct", 5.0, "<"),
@@ -314,7 +314,7 @@ FLOORS: tuple[tuple[str, str, float, str], ...] = (
 
 
 def floor_checks(result: RunResult) -> list[tuple[str, float, str, float | None, bool | None]]:
-    """The issue's floors that apply to ``result``: (metric, bound, op, value, passed).
+    """The acceptance floors that apply to ``result``: (metric, bound, op, value, passed).
 
     ``passed`` is None when the transport cannot measure the metric (the pitch
     reference of the position loop is not on the MAVLink wire), so "not

@@ -5,13 +5,13 @@ floating-point operations (the module is compiled with ``-ffp-contract=off``,
 so no fused multiply-add changes a rounding), and writes the same bytes: the
 float32 fields are C ``(float)`` casts, which round as ``struct``'s ``f`` and
 numpy's float32 cast do; integer fields are rounded half away from zero and
-clipped as ``sim_bridge.hil._clip_int`` does.  It handles only the ordinary
+clipped as ``sim_bridge.encoders._clip_int`` does.  It handles only the ordinary
 case (every input finite, every float field within float32 range, air above
 the ISA model's ceiling not reached) and returns ``None`` otherwise, so the
 Python path keeps its own behaviour at the edges.  Little-endian hosts only
 (MAVLink is little-endian; :func:`configure` refuses others).
 
-``tests/test_hil.py`` compares it byte for byte with the Python paths on
+``tests/sim_bridge/test_hil.py`` compares it byte for byte with the Python paths on
 random states.
 """
 from libc.math cimport sqrt, pow, trunc, isfinite, isinf

@@ -1,6 +1,6 @@
 """Plant speed figures for ``prunefc bench``: full-model steps per second of each backend.
 
-The workload is the issue's: 1 kHz steps with Dryden turbulence, steady wind
+The workload is a demanding flight's: 1 kHz steps with Dryden turbulence, steady wind
 (so rotor-wind and drag are active), all four arms moving continuously
 (telescoping and folding, so the mass properties are recomputed every step),
 varying rotor commands and a contact event, through the public ``Plant.step``.

@@ -92,7 +92,7 @@ class StateEncoder:
     round exactly as numpy's float32 cast does; only position and velocity,
     which also feed integer and derived fields, are rounded explicitly.
     :meth:`frames_reference` is the plain version through ``hilcodec`` and
-    per-message encoders; all three give the same bytes (tests/test_hil.py).
+    per-message encoders; all three give the same bytes (tests/sim_bridge/test_hil.py).
     The C packer hands any edge case (a non-finite value, a value beyond float32
     range) to :meth:`frames_python`, which hands a state beyond float32 range
     (``struct`` refuses what numpy turns into inf) to :meth:`frames_reference`.

@@ -107,7 +107,7 @@ _INF = math.inf
 def decode_rotors(controls: Sequence[float], speed_max: float) -> list[float]:
     """``hilcodec.decode_rotor_controls`` on the four float32-exact rotor controls, in plain floats.
 
-    Same values, bit for bit (tests/test_hil.py compares them): non-finite -> 0,
+    Same values, bit for bit (tests/sim_bridge/test_hil.py compares them): non-finite -> 0,
     else clipped to [0, 1] (``max`` then ``min``, as numpy's clip, so -0.0 stays
     -0.0), times ``speed_max``.  Four numpy calls cost more than the plant step.
     """

@@ -1,4 +1,4 @@
-"""The gcs side of issue 7: long STATUSTEXT reassembled whole, and MAVLink 2 signing with ``--signing-key``.
+"""The gcs side of reliability: long STATUSTEXT reassembled whole, and MAVLink 2 signing with ``--signing-key``.
 
 Oracles: the original text (chunked by the firmware's own STATUSTEXT
 encoder, then delivered in order, reversed, shuffled, duplicated, interleaved

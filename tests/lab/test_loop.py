@@ -1,6 +1,6 @@
-"""Closed loop in process (FlightCore + Plant through the HIL codec): the issue's flight floors.
+"""Closed loop in process (FlightCore + Plant through the HIL codec): the flight floors.
 
-Floors (issue 3; issue 6 ones where the same run shows them):
+Floors (the climb's, and the scenario floors of docs/results.md where the same run shows them):
 - ADRC float32, climb from rest on the ground to [2, 4, 6] (NED z = -6): final
   position error < 2 cm at t = 20 s, no attitude beyond 30 deg, step overshoot < 5 %;
 - hover at [2, 4, 6] through a single-arm fold (arm 1 to +30 deg at t = 10 s):
@@ -118,7 +118,7 @@ def test_eso_estimates_the_true_external_force():
 
 
 def test_gusts_z_eso_tracks_the_true_disturbance_and_holds_altitude():
-    """Issue 6 floors the tuning aims at: wind condition 4 (Dryden W20 = 5 m/s + steady [-3, 3, 0] m/s)."""
+    """The floors the tuning aims at: wind condition 4 (Dryden W20 = 5 m/s + steady [-3, 3, 0] m/s)."""
     tr = loop.run(AF, 20.0, wind=((-3.0, 3.0, 0.0), 5.0), seed=15, initial_position=(0, 0, -3), on_ground=False,
                   schedule=[(10.0, "deform", (FOLD_ARM, AF.arm_length_nominal, FOLD_RAD))])
     m = tr.time >= 2.0

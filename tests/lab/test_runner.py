@@ -1,8 +1,8 @@
-"""The scenario runner: schedule translation, metrics on hand-made trajectories, issue 6 floors, the CLI.
+"""The scenario runner: schedule translation, metrics on hand-made trajectories, the acceptance floors, the CLI.
 
 Oracles: closed forms on synthetic trajectories (the metric wiring, independent of
 any controller), the plant's ground truth (position, attitude, true disturbance) for
-the floors, and the JSON contract of the issue.
+the floors, and the JSON contract (docs/results.md).
 """
 from __future__ import annotations
 
@@ -141,7 +141,7 @@ def test_json_record_has_the_issues_keys_and_no_non_finite_numbers():
     assert doc["metrics"]["settling_time_s"] is None and doc["metrics"]["eso_corr"] is None
 
 
-# ------------------------------------------------------------------ issue 6 floors, ADRC, in process
+# ------------------------------------------------------------------ acceptance floors, ADRC, in process
 FLOOR_SCENARIOS = ["position-step", "deform-single-extend", "deform-single-fold", "deform-double-extend",
                    "deform-double-fold", "deform-quad-fold", "wind-4", "eso-disturbance", "pruning-force"]
 
@@ -264,7 +264,7 @@ def test_mavlink_lockstep_run_is_bit_identical_to_the_in_process_loop(name):
     assert len(k) >= 0.09 * r.ticks                                           # 100 Hz ESO telemetry
     assert np.array_equal(tr.eso_z3[k], ref.eso_z3[k].astype(np.float32))
     assert np.abs(tr.position).max() > 1.0, "it flew"
-    # and the issue's floors hold on the MAVLink trajectory (pruning: pitch recovery; attitude-step has none)
+    # and the floors hold on the MAVLink trajectory (pruning: pitch recovery; attitude-step has none)
     assert all(ok for *_, ok in runner.floor_checks(r)), runner.floor_checks(r)
 
 
@@ -298,7 +298,7 @@ def test_cli_defaults_to_mavlink_lockstep(tmp_path):
     assert scenario_cli.main(["deform-quad-fold", "--quick", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert doc["transport"] == "mavlink" and doc["ticks"] == 14000
-    assert doc["metrics"]["pos_dev_max_m"] < 0.01 and doc["metrics"]["att_dev_max_deg"] < 2.0   # issue 6 floors
+    assert doc["metrics"]["pos_dev_max_m"] < 0.01 and doc["metrics"]["att_dev_max_deg"] < 2.0   # the scenario's floors
     assert isinstance(doc["deadline_misses"], int)
 
 

@@ -20,7 +20,7 @@ def fpu_budget(request):
 
 
 def test_f405_worst_path_within_5_percent():
-    """Issue 5: the float32 tick's worst path <= 5% of the F405's 1 kHz budget (8,400 cycles)."""
+    """The float32 tick's worst path <= 5% of the F405's 1 kHz budget (8,400 cycles): room for the rest of a flight controller."""
     require_mcu_tools()
     r = budget("stm32f405")
     assert r["budget_cycles"] == 168_000
