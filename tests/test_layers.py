@@ -172,3 +172,24 @@ def test_the_cycle_check_finds_a_cycle(tmp_path):
     (tmp_path / "prunefc" / "a.py").write_text("def f():\n    from . import b\n")
     (tmp_path / "prunefc" / "b.py").write_text("from prunefc.a import f\n")
     assert module_cycles(_without_own_package_inits(source_graph(tmp_path))) == [["prunefc.a", "prunefc.b"]]
+
+
+def test_architecture_doc_lists_every_module():
+    """docs/architecture.md's module table names every source module (or the folder that holds it)."""
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    section = doc[doc.index("## Modules, one job each"):]
+    rows = [line for line in section.splitlines() if line.startswith("|")]
+    missing = []
+    for pkg in OURS:
+        for path in sorted((ROOT / pkg).rglob("*.py")) + sorted((ROOT / pkg).rglob("*.pyx")):
+            if path.name in ("__init__.py", "__main__.py"):
+                continue
+            rel = path.relative_to(ROOT)
+            folders = [f"`{'/'.join(rel.parts[:k])}/`" for k in range(2, len(rel.parts))]
+            covered = any(
+                (f"`{rel}`" in row) or any(f in row for f in folders)
+                or (f"`{rel.parts[0]}/" in row and f"`{path.name}`" in row)
+                for row in rows)
+            if not covered:
+                missing.append(str(rel))
+    assert missing == []
