@@ -25,6 +25,11 @@ released by it; control uses the latest plant state.
 Whenever the plant is silent (not connected, or no state for 1 s of wall
 time) the firmware keeps a wall-clock heartbeat and ``SYS_STATUS`` going so a
 GCS sees it, with ``system_status`` saying the state is missing.
+
+Telemetry is built only from the status the firmware publishes
+(:mod:`firmware_py.status`: the flight fields every control tick, all of it
+before telemetry goes out); the GCS handler acts through
+:class:`firmware_py.commands.FirmwarePort`.
 """
 from __future__ import annotations
 
@@ -33,8 +38,6 @@ import select
 import sys
 import threading
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from prunefc import hilcodec
 from prunefc.airframe import Airframe, load_airframe
@@ -48,10 +51,10 @@ from .commands import SEV_ERROR, SEV_INFO, SEV_WARNING, GcsHandler
 from .links import MUTE_PLANT_S, GcsLink, HilLink, SigningTimestampStore
 from .paramstore import ParamStore
 from .scheduler import Scheduler
+from .status import FirmwareStatus, measured_views, new_measured
 from .telemetry import Telemetry
 
 _m = mavlink()
-F32 = np.float32
 
 MSG_HIL_STATE_QUATERNION = _m.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 MSG_PRUNEFC_HIL_STATE = _m.MAVLINK_MSG_ID_PRUNEFC_HIL_STATE
@@ -95,26 +98,20 @@ class FirmwareConfig:
 
 
 class MeasuredState:
-    """The latest plant state as received (float32 arrays, reused)."""
+    """The latest plant state as received: one float32 vector (reused), its parts as views."""
 
     def __init__(self) -> None:
-        self.pos = np.zeros(3, dtype=F32)
-        self.vel = np.zeros(3, dtype=F32)
-        self.quat = np.array([1, 0, 0, 0], dtype=F32)
-        self.omega = np.zeros(3, dtype=F32)
-        self.arms = np.zeros(4, dtype=F32)
-        self.folds = np.zeros(4, dtype=F32)
+        # one vector, so that publishing the status copies the whole state in one step
+        self.vector = new_measured()
+        views = measured_views(self.vector)
+        self.pos, self.vel, self.quat = views["pos"], views["vel"], views["quat"]
+        self.omega, self.arms, self.folds = views["omega"], views["arms"], views["folds"]
         self.t_quat = -1
         self.t_state = -1
         self.time_usec = -1        # time of the last complete state
         self.ticked_usec = -1      # time of the last state a control tick used
         self.valid = False
         self.wall = 0.0            # monotonic time the last complete state arrived
-
-    def quat_list(self) -> list[float]:
-        """The quaternion as Python floats."""
-        q = self.quat
-        return [float(q[0]), float(q[1]), float(q[2]), float(q[3])]
 
 
 class _TlogStamper:
@@ -159,8 +156,13 @@ class Firmware:
         self.state = MeasuredState()
         self.clock = HilClock() if config.lockstep else MonotonicClock(wall)
         self.scheduler = Scheduler(wall)
-        self.telemetry = Telemetry(self)
-        self.handler = GcsHandler(self)
+        #: what the firmware reports, overwritten in place by the publishers below; telemetry reads only this
+        self.status = FirmwareStatus(max_thrust=self.vehicle.max_thrust())
+        # byte views for the per-tick copy of the plant state: a tenth of the cost of numpy's slice assignment
+        self._measured_from = memoryview(self.state.vector).cast("B")
+        self._measured_to = memoryview(self.status.measured).cast("B")
+        self.telemetry = Telemetry(self.status, self.broadcast, self.airframe, self.scheduler, self.sysid, wall)
+        self.handler = GcsHandler(self, wall)
         self._tlog_writer = None
         tlog = None
         if config.tlog:
@@ -196,7 +198,7 @@ class Firmware:
         self.internal_errors = 0
         # tasks
         self.t_control = self.scheduler.add("control", 1000, self._control_task, priority=0)
-        self.t_telemetry = self.scheduler.add("telemetry", 10_000, self.telemetry.run, priority=5)
+        self.t_telemetry = self.scheduler.add("telemetry", 10_000, self._telemetry_task, priority=5)
         self.t_heartbeat = self.scheduler.add("heartbeat", 1_000_000, self.telemetry.heartbeat, priority=4)
         self.t_hil_rx = self.scheduler.add("hil_rx", 1000, self._noop, priority=90)
         self.t_gcs = self.scheduler.add("gcs", 10_000, self._noop, priority=91)
@@ -204,6 +206,7 @@ class Firmware:
         self.t_hil_tx.enabled = False
         self.t_hil_rx.enabled = False   # event-driven: accounted through run_event
         self.t_gcs.enabled = False
+        self._publish(0)
 
     # --- parameters ----------------------------------------------------------------------------------
     def _build_params(self, path) -> ParamStore:
@@ -271,10 +274,6 @@ class Firmware:
             self.broadcast(self.handler.param_value(name))
         return V.Outcome(V.ACCEPTED)
 
-    def tilt_max(self) -> float:
-        """The flight core's tilt limit (rad)."""
-        return float(self.core.get_param("FC_TILT_MAX"))
-
     def queue_param_list(self, link: GcsLink) -> None:
         """PARAM_REQUEST_LIST: stream every PARAM_VALUE to ``link`` in bursts."""
         self._param_queue = [(lk, i) for lk, i in self._param_queue if lk is not link]
@@ -316,55 +315,66 @@ class Firmware:
         if not self.config.quiet:
             print(f"[firmware {self.now_us() / 1e6:9.3f}] {text}", file=sys.stderr, flush=True)
 
-    # --- state for telemetry -------------------------------------------------------------------------
+    # --- what the GCS handler may ask (firmware_py.commands.FirmwarePort) ------------------------------
     def now_us(self) -> int:
         """The firmware clock (HIL time in lockstep)."""
         return self.clock.now_us()
 
-    def plant_alive(self) -> bool:
-        """True while the HIL link delivers states (the last one less than 1 s of wall time ago)."""
-        return self.hil.connected and self.state.valid and self.wall.monotonic() - self.state.wall < PLANT_SILENT_S
+    def set_interval(self, msg_id: int, interval_us: float) -> tuple[bool, str]:
+        """SET_MESSAGE_INTERVAL of one telemetry stream, from now."""
+        return self.telemetry.set_interval(msg_id, interval_us, self.now_us())
 
-    def deform_command(self):
-        """Commanded arm lengths and folds (the core's)."""
-        return self.core.deform_command()
-
-    def last_flags(self) -> int:
-        """The core's output flags of the last tick."""
-        return int(self._last_out.flags) if self._last_out is not None else 0
-
-    def comm_window(self) -> tuple[int, int]:
-        """(good, dropped) frames on all links since the last SYS_STATUS."""
-        good = bad = 0
-        for c in [lk.counters for lk in self.gcs_links] + [self.hil.counters]:
-            g, b = c.reset_window()
-            good += g
-            bad += b
-        return good, bad
-
-    def comm_errors_total(self) -> int:
-        """Frames dropped on all links since boot."""
-        return sum(lk.counters.rx_dropped for lk in self.gcs_links) + self.hil.counters.rx_dropped
-
-    def control_load_percent(self) -> float:
-        """Control-task utilisation over its window (percent of its period)."""
-        return self.scheduler.summary(self.t_control).load_percent
-
-    def deadline_misses(self) -> int:
-        """Control-task deadline misses since boot."""
-        return self.t_control.stats.deadline_misses
-
-    def overruns(self) -> int:
-        """Control-task overruns (skipped periods) since boot."""
-        return self.t_control.stats.overruns
+    def request(self, msg_id: int) -> list | None:
+        """Message ``msg_id`` built now, from a freshly published status (None if the firmware has none such)."""
+        now = self.now_us()
+        self._publish(now)
+        return self.telemetry.build(msg_id, now)
 
     def signing_rejects(self) -> int:
-        """GCS frames refused for a missing, wrong or replayed signature."""
+        """GCS frames refused for a missing, wrong or replayed signature, counted now."""
         return sum(lk.signing_rejects for lk in self.gcs_links)
 
-    def hil_disconnects(self) -> int:
-        """Times the HIL link was lost."""
-        return self.hil.disconnects
+    # --- the status snapshot (firmware_py.status) ----------------------------------------------------
+    def _plant_alive(self, wall_s: float) -> bool:
+        """True while the HIL link delivers states (the last one less than 1 s of wall time before ``wall_s``)."""
+        return self.hil.connected and self.state.valid and wall_s - self.state.wall < PLANT_SILENT_S
+
+    def _publish_tick(self, now_us: int, wall_s: float) -> None:
+        """Refresh the status's flight fields as of ``now_us`` (``wall_s`` on the wall clock); no allocation."""
+        st, veh = self.status, self.vehicle
+        st.time_us = now_us
+        st.plant_alive = self._plant_alive(wall_s)
+        st.state_valid = self.state.valid
+        st.armed = veh.armed
+        st.mode = veh.mode
+        st.landed_state = veh.landed_state
+        st.target_pos = veh.target_pos
+        st.target_yaw = veh.target_yaw
+        st.target_att = veh.target_att
+        st.deform_refused = veh.deform_refused
+        out = self._last_out
+        st.flags = int(out.flags) if out is not None else 0
+        self._measured_to[:] = self._measured_from
+
+    def _publish(self, now_us: int) -> None:
+        """Refresh every field of the status (before telemetry is built from it)."""
+        self._publish_tick(now_us, self.wall.monotonic())
+        st, core = self.status, self.core
+        lc, fc = core.deform_command()
+        st.length_cmd, st.fold_cmd = tuple(lc.tolist()), tuple(fc.tolist())
+        z1, z2, z3, u = core.eso_state()
+        st.eso_z1, st.eso_z2, st.eso_z3, st.eso_u = tuple(z1.tolist()), tuple(z2.tolist()), tuple(z3.tolist()), \
+            tuple(u.tolist())
+        frames = dropped = 0
+        for lk in (*self.gcs_links, self.hil):
+            frames += lk.counters.rx_frames
+            dropped += lk.counters.rx_dropped
+        st.rx_frames, st.rx_dropped = frames, dropped
+        stats = self.t_control.stats
+        st.deadline_misses = stats.deadline_misses
+        st.overruns = stats.overruns
+        st.signing_rejects = self.signing_rejects()
+        st.hil_disconnects = self.hil.disconnects
 
     # --- tasks ---------------------------------------------------------------------------------------
     @staticmethod
@@ -372,7 +382,13 @@ class Firmware:
         return None
 
     def _control_task(self, now_us: int) -> None:
-        """One control tick on the latest complete plant state; sends the actuator frames."""
+        """One control tick, then the status's flight fields are published (also when the tick had no state)."""
+        self._control_step(now_us)
+        # a lockstep tick runs as its state arrives, so that arrival is its wall time (clock reads are not free)
+        self._publish_tick(now_us, self.state.wall if self.config.lockstep else self.wall.monotonic())
+
+    def _control_step(self, now_us: int) -> None:
+        """Control on the latest complete plant state; queues the actuator frames."""
         s = self.state
         if not s.valid:
             return
@@ -386,7 +402,8 @@ class Firmware:
         pos, vel, quat, omega, arms, folds = hilcodec.measurement_from_plant(s.pos, s.vel, s.quat, s.omega,
                                                                              s.arms, s.folds)
         veh = self.vehicle
-        veh.observe(t, pos, vel, quat)
+        # the vehicle logic runs on firmware time (the core's filters on the plant's own time stamps)
+        veh.observe(now_us, pos, vel, quat)
         if not veh.state_finite:
             if not self._nonfinite_reported:
                 self._nonfinite_reported = True
@@ -413,6 +430,12 @@ class Firmware:
             for text in veh.events:
                 self.statustext(text, SEV_INFO)
             veh.events.clear()
+
+    def _telemetry_task(self, now_us: int) -> None:
+        """Publish the whole status, then send the telemetry streams that are due (if any is)."""
+        if self.telemetry.due(now_us):
+            self._publish(now_us)
+            self.telemetry.run(now_us)
 
     def _flush_hil_tx(self, now_us: int) -> None:
         """Send the actuator frames of the tick that just ran (accounted as the ``hil_tx`` event task)."""
@@ -477,15 +500,16 @@ class Firmware:
         if self.hil.newly_mute():
             self.statustext(f"plant link mute: connected, nothing received for {MUTE_PLANT_S:g} s "
                             f"(plant held at start, or not accepting)", SEV_WARNING)
-        alive = self.plant_alive()
+        now = self.wall.monotonic()
+        alive = self._plant_alive(now)
         if self._plant_was_alive and not alive:
             self._plant_was_alive = False
             self.statustext("plant link silent: no state for 1 s", SEV_WARNING)
         if alive:
             return
-        now = self.wall.monotonic()
         if now >= self._wall_hb_next:
             self._wall_hb_next = now + 1.0
+            self._publish(self.now_us())
             self.telemetry.heartbeat(self.now_us())
             for msg in self.telemetry.build(_m.MAVLINK_MSG_ID_SYS_STATUS, self.now_us()) or []:
                 self.broadcast(msg)

@@ -6,16 +6,19 @@ answers on that link: ``COMMAND_LONG``/``COMMAND_INT`` -> ``COMMAND_ACK`` with a
 parameter protocol (every ``PARAM_SET`` answered by ``PARAM_VALUE``, the old
 value when refused), offboard setpoints, ``TIMESYNC``.  The vehicle-state
 decisions themselves are in :mod:`firmware_py.vehicle`; this module maps
-messages onto them and results onto replies (table in docs/mavlink.md).
+messages onto them and results onto replies (table in docs/mavlink.md).  It
+reaches the firmware only through :class:`FirmwarePort`.
 """
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol
 
 from prunefc.dialect import mavlink
+from prunefc.wallclock import WallClock
 
 from . import vehicle as V
+from .paramstore import ParamStore
 
 _m = mavlink()
 
@@ -43,6 +46,52 @@ SEV_ERROR = _m.MAV_SEVERITY_ERROR
 _STREAM_NOTICE_S = 1.0
 
 
+class FirmwarePort(Protocol):
+    """What the GCS handler may use of the firmware: who it is, what it commands, and its outputs.
+
+    ``vehicle`` takes the flight requests (arm, takeoff, setpoints ...); ``params`` is read
+    here and changed only through :meth:`set_param`.  Links, scheduler, core and plant
+    state stay out of reach.
+    """
+
+    sysid: int
+    compid: int
+    vehicle: V.Vehicle
+    params: ParamStore
+
+    def now_us(self) -> int:
+        """The firmware clock."""
+        ...
+
+    def set_param(self, name: str, value: float) -> tuple[bool, str]:
+        """PARAM_SET under the firmware's policy: (applied, reason)."""
+        ...
+
+    def set_controller(self, controller: float, kernels: float) -> V.Outcome:
+        """MAV_CMD_PRUNEFC_SET_CONTROLLER."""
+        ...
+
+    def queue_param_list(self, link: Any) -> None:
+        """Stream every PARAM_VALUE to ``link``."""
+        ...
+
+    def set_interval(self, msg_id: int, interval_us: float) -> tuple[bool, str]:
+        """SET_MESSAGE_INTERVAL of one stream."""
+        ...
+
+    def request(self, msg_id: int) -> list | None:
+        """Message ``msg_id`` built now, reflecting everything handled so far (None: no such message)."""
+        ...
+
+    def statustext(self, text: str, severity: int = SEV_INFO, link: Any = None) -> None:
+        """STATUSTEXT to every GCS."""
+        ...
+
+    def broadcast(self, msg: Any) -> None:
+        """Send ``msg`` on every GCS link."""
+        ...
+
+
 def _f(v: Any) -> float:
     try:
         return float(v)
@@ -51,10 +100,11 @@ def _f(v: Any) -> float:
 
 
 class GcsHandler:
-    """Dispatches GCS messages onto the firmware (``fw``: :class:`firmware_py.app.Firmware`)."""
+    """Dispatches GCS messages onto the firmware; ``wall`` paces the notices of refused setpoint streams."""
 
-    def __init__(self, fw) -> None:
+    def __init__(self, fw: FirmwarePort, wall: WallClock) -> None:
         self.fw = fw
+        self._wall = wall
         self.refused_setpoints = 0
         self.commands_handled = 0
         self.notice_interval_s = _STREAM_NOTICE_S
@@ -93,7 +143,7 @@ class GcsHandler:
 
     def _stream_notice(self, kind: str, reason: str, link) -> None:
         self.refused_setpoints += 1
-        now = self.fw.wall.monotonic()
+        now = self._wall.monotonic()
         if now - self._last_notice.get(kind, -1e9) >= self.notice_interval_s:
             self._last_notice[kind] = now
             self.fw.statustext(reason, SEV_WARNING, link)
@@ -125,7 +175,7 @@ class GcsHandler:
         if cmd == CMD_TAKEOFF:
             out = veh.takeoff(p[6], p[3])
         elif cmd == CMD_LAND:
-            out = veh.land()
+            out = veh.land(self.fw.now_us())
         elif cmd == CMD_DEFORM:
             out = veh.deform(p[0], p[1], p[2])
         elif cmd == CMD_SET_CONTROLLER:
@@ -142,7 +192,7 @@ class GcsHandler:
                 # int() would truncate 30.5 to a real stream id: a non-integer id names no message
                 out = V.Outcome(V.DENIED, f"set interval: message id {p[0]:g} is not an integer")
             else:
-                ok, reason = self.fw.telemetry.set_interval(int(p[0]), p[1], self.fw.now_us())
+                ok, reason = self.fw.set_interval(int(p[0]), p[1])
                 out = V.Outcome(V.ACCEPTED if ok else V.DENIED, "" if ok else f"set interval refused: {reason}")
         else:
             out = V.Outcome(V.UNSUPPORTED, f"command {cmd} unsupported")
@@ -151,7 +201,7 @@ class GcsHandler:
     def _request_message(self, link, msg_id: float) -> V.Outcome:
         if not math.isfinite(msg_id) or msg_id != round(msg_id) or msg_id < 0:
             return V.Outcome(V.DENIED, f"request message: bad id {msg_id:g}")
-        msgs = self.fw.telemetry.build(int(msg_id), self.fw.now_us())
+        msgs = self.fw.request(int(msg_id))
         if msgs is None:
             return V.Outcome(V.DENIED, f"request message: {int(msg_id)} not available")
         for m in msgs:
@@ -225,7 +275,8 @@ class GcsHandler:
         veh = self.fw.vehicle
         thrust = veh.hover_thrust_fraction() if mask & AT_IGNORE_THRUST else _f(msg.thrust)
         before = (veh.target_att, veh.mode)
-        out = veh.attitude_setpoint([_f(v) for v in msg.q], thrust, self.fw.tilt_max())
+        out = veh.attitude_setpoint([_f(v) for v in msg.q], thrust, self.fw.params.get("FC_TILT_MAX"),
+                                    self.fw.now_us())
         if not out.ok:
             self._stream_notice("att", out.reason, link)
         elif (veh.target_att, veh.mode) != before:
@@ -248,13 +299,13 @@ class GcsHandler:
         an event at a defined tick) nothing periodic is sent; the echo tells the
         runner its setpoint is in force before it releases the plant.
         """
-        for m in self.fw.telemetry.build(msg_id, self.fw.now_us()) or []:
+        for m in self.fw.request(msg_id) or []:
             link.send(m)
 
     def _heartbeat(self, link, msg) -> None:
         # a ground station's heartbeat (not another autopilot's): the GCS-lost failsafe watches these
         if msg.get_srcSystem() != self.fw.sysid and msg.type in (_m.MAV_TYPE_GCS, _m.MAV_TYPE_ONBOARD_CONTROLLER):
-            self.fw.vehicle.gcs_heartbeat(self.fw.now_us(), self.fw.wall.monotonic())
+            self.fw.vehicle.gcs_heartbeat(self.fw.now_us())
 
     # --- time --------------------------------------------------------------------------------------
     def _timesync(self, link, msg) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import errno
 import select
 import socket
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from prunefc.dialect import mavlink
@@ -37,16 +37,6 @@ class LinkCounters:
     tx_frames: int = 0
     tx_errors: int = 0
     rx_bytes: int = 0
-    _w_good: int = field(default=0, repr=False)
-    _w_bad: int = field(default=0, repr=False)
-
-    def reset_window(self) -> tuple[int, int]:
-        """(good, dropped) since the last call, for a drop *rate* over the report window."""
-        good = self.rx_frames - self._w_good
-        bad = self.rx_dropped - self._w_bad
-        self._w_good = self.rx_frames
-        self._w_bad = self.rx_dropped
-        return good, bad
 
 
 def new_mavlink(sysid: int, compid: int) -> Any:

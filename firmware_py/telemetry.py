@@ -9,24 +9,28 @@ Message objects are built once and their fields overwritten before each pack
 (pymavlink cannot pack into a caller's buffer; this is the allocation it
 leaves).
 
-The builders read the application's state through a small protocol (the
-``FirmwareState`` attributes used below) so this module sends, and decides
-nothing.
+The builders read only the firmware's published status
+(:class:`firmware_py.status.FirmwareStatus`), plus the scheduler's own timing
+report for the load and ``PRUNEFC_TIMING`` (windowed statistics, computed only
+when such a message is built); this module sends, and decides nothing.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
+from prunefc.airframe import Airframe
 from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
+from prunefc.conventions import FLAG_SATURATED, MODE_ATTITUDE
 from prunefc.dialect import mavlink
 from prunefc.geometry import min_singular_value, wrench_map_for
+from prunefc.wallclock import WallClock
 
-from . import vehicle as V
-from .scheduler import percent_to_sys_status_load
+from .scheduler import Scheduler, percent_to_sys_status_load
+from .status import FirmwareStatus
 
 _m = mavlink()
 
@@ -70,10 +74,23 @@ def _ms(now_us: int) -> int:
 
 
 class Telemetry:
-    """Builds and sends the periodic and on-request messages from the firmware's state."""
+    """Builds and sends the periodic and on-request messages from the firmware's published status.
 
-    def __init__(self, fw) -> None:
-        self.fw = fw
+    ``send`` puts one message on every GCS link; ``timing`` is the scheduler whose report
+    gives ``PRUNEFC_TIMING`` and the load of its ``load_task``; ``wall`` stamps ``SYSTEM_TIME``.
+    """
+
+    def __init__(self, status: FirmwareStatus, send: Callable[[Any], None], airframe: Airframe,
+                 timing: Scheduler, sysid: int, wall: WallClock, load_task: str = "control") -> None:
+        self.status = status
+        self._send = send
+        self._airframe = airframe
+        self._timing = timing
+        self._load_task = load_task
+        self._sysid = int(sysid)
+        self._wall = wall
+        # frame totals at the last SYS_STATUS: its drop rate covers the window since then
+        self._window_base = (0, 0)
         self.streams: dict[int, Stream] = {}
         for name, interval in DEFAULT_INTERVALS_US.items():
             msg_id = getattr(_m, f"MAVLINK_MSG_ID_{name}")
@@ -107,13 +124,22 @@ class Telemetry:
         st.next_us = now_us
         return True, ""
 
+    @staticmethod
+    def _is_due(st: Stream, now_us: int) -> bool:
+        # HEARTBEAT has its own task
+        return st.interval_us > 0 and st.next_us <= now_us and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT
+
+    def due(self, now_us: int) -> bool:
+        """True if :meth:`run` at ``now_us`` would send at least one stream."""
+        return any(self._is_due(st, now_us) for st in self.streams.values())
+
     def run(self, now_us: int) -> None:
-        """The telemetry task: send every stream that is due (HEARTBEAT has its own task)."""
+        """The telemetry task: send every stream that is due."""
         for st in self.streams.values():
-            if st.interval_us <= 0 or st.next_us > now_us or st.msg_id == _m.MAVLINK_MSG_ID_HEARTBEAT:
+            if not self._is_due(st, now_us):
                 continue
             for msg in st.build(now_us):
-                self.fw.broadcast(msg)
+                self._send(msg)
             st.next_us = now_us + st.interval_us if now_us - st.next_us >= st.interval_us else st.next_us + st.interval_us
 
     def heartbeat(self, now_us: int) -> None:
@@ -122,10 +148,10 @@ class Telemetry:
         if st.interval_us <= 0:
             return
         for msg in self._build_heartbeat(now_us):
-            self.fw.broadcast(msg)
+            self._send(msg)
 
     def build(self, msg_id: int, now_us: int) -> list | None:
-        """Build one message on request (REQUEST_MESSAGE); None if the firmware cannot produce it."""
+        """One message on request (REQUEST_MESSAGE), from the status as last published; None if there is none such."""
         if msg_id == _m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [self.autopilot_version()]
         st = self.streams.get(msg_id)
@@ -135,124 +161,133 @@ class Telemetry:
 
     # --- builders ------------------------------------------------------------------------------
     def _build_heartbeat(self, now_us: int) -> list:
-        veh = self.fw.vehicle
+        st = self.status
         hb = self._hb
         base = _m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | _m.MAV_MODE_FLAG_GUIDED_ENABLED | _m.MAV_MODE_FLAG_HIL_ENABLED \
             | _m.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if veh.armed:
+        if st.armed:
             base |= _m.MAV_MODE_FLAG_SAFETY_ARMED
         hb.base_mode = base
-        hb.custom_mode = veh.mode
-        if not self.fw.plant_alive():
-            hb.system_status = _m.MAV_STATE_CRITICAL if veh.armed else _m.MAV_STATE_UNINIT
+        hb.custom_mode = st.mode
+        if not st.plant_alive:
+            hb.system_status = _m.MAV_STATE_CRITICAL if st.armed else _m.MAV_STATE_UNINIT
         else:
-            hb.system_status = _m.MAV_STATE_ACTIVE if veh.armed else _m.MAV_STATE_STANDBY
+            hb.system_status = _m.MAV_STATE_ACTIVE if st.armed else _m.MAV_STATE_STANDBY
         return [hb]
 
+    def _comm_window(self) -> tuple[int, int]:
+        """(good, dropped) frames on all links since the last SYS_STATUS; starts the next window."""
+        st = self.status
+        good0, bad0 = self._window_base
+        self._window_base = (st.rx_frames, st.rx_dropped)
+        return st.rx_frames - good0, st.rx_dropped - bad0
+
     def _build_sys_status(self, now_us: int) -> list:
-        fw = self.fw
-        health = _SENSORS if fw.plant_alive() else 0
-        good, bad = fw.comm_window()
+        st = self.status
+        health = _SENSORS if st.plant_alive else 0
+        good, bad = self._comm_window()
         drop = int(round(10000.0 * bad / (good + bad))) if good + bad else 0
-        errors = min(0xFFFF, fw.comm_errors_total())
-        load = percent_to_sys_status_load(fw.control_load_percent())
+        errors = min(0xFFFF, st.rx_dropped)
+        timing = self._timing
+        load = percent_to_sys_status_load(timing.summary(timing.task(self._load_task)).load_percent)
         return [_m.MAVLink_sys_status_message(_SENSORS, _SENSORS, health, load, 0xFFFF, -1, -1, min(drop, 10000),
-                                              errors, min(0xFFFF, fw.deadline_misses()),
-                                              min(0xFFFF, fw.overruns()), min(0xFFFF, fw.hil_disconnects()),
-                                              min(0xFFFF, fw.signing_rejects()))]
+                                              errors, min(0xFFFF, st.deadline_misses),
+                                              min(0xFFFF, st.overruns), min(0xFFFF, st.hil_disconnects),
+                                              min(0xFFFF, st.signing_rejects))]
 
     def _build_extended_sys_state(self, now_us: int) -> list:
-        return [_m.MAVLink_extended_sys_state_message(_m.MAV_VTOL_STATE_UNDEFINED, self.fw.vehicle.landed_state)]
+        return [_m.MAVLink_extended_sys_state_message(_m.MAV_VTOL_STATE_UNDEFINED, self.status.landed_state)]
 
     def _build_system_time(self, now_us: int) -> list:
-        return [_m.MAVLink_system_time_message(self.fw.wall.time_ns() // 1000, _ms(now_us))]
+        return [_m.MAVLink_system_time_message(self._wall.time_ns() // 1000, _ms(now_us))]
 
     def _build_attitude(self, now_us: int) -> list:
-        s = self.fw.state
-        if not s.valid:
+        st = self.status
+        if not st.state_valid:
             return []
         a = self._att
         a.time_boot_ms = _ms(now_us)
-        a.roll, a.pitch, a.yaw = euler_from_quaternion(s.quat_list())
-        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in s.omega)
+        a.roll, a.pitch, a.yaw = euler_from_quaternion(st.quat_list())
+        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in st.omega)
         return [a]
 
     def _build_attitude_quaternion(self, now_us: int) -> list:
-        s = self.fw.state
-        if not s.valid:
+        st = self.status
+        if not st.state_valid:
             return []
         a = self._attq
         a.time_boot_ms = _ms(now_us)
-        a.q1, a.q2, a.q3, a.q4 = s.quat_list()
-        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in s.omega)
+        a.q1, a.q2, a.q3, a.q4 = st.quat_list()
+        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in st.omega)
         return [a]
 
     def _build_local_position_ned(self, now_us: int) -> list:
-        s = self.fw.state
-        if not s.valid:
+        st = self.status
+        if not st.state_valid:
             return []
         p = self._lpos
         p.time_boot_ms = _ms(now_us)
-        p.x, p.y, p.z = (float(v) for v in s.pos)
-        p.vx, p.vy, p.vz = (float(v) for v in s.vel)
+        p.x, p.y, p.z = (float(v) for v in st.pos)
+        p.vx, p.vy, p.vz = (float(v) for v in st.vel)
         return [p]
 
     def _build_position_target_local_ned(self, now_us: int) -> list:
-        veh = self.fw.vehicle
-        if veh.mode == V.MODE_ATTITUDE:
+        st = self.status
+        if st.mode == MODE_ATTITUDE:
             # attitude mode: the GCS sees ATTITUDE_TARGET instead
-            r, p, y, t = veh.target_att
+            r, p, y, t = st.target_att
             q = quaternion_from_euler(r, p, y)
-            thrust = t / veh.max_thrust() if veh.max_thrust() > 0 else 0.0
+            thrust = t / st.max_thrust if st.max_thrust > 0 else 0.0
             return [_m.MAVLink_attitude_target_message(_ms(now_us), 0b00000111, q, 0.0, 0.0, 0.0, thrust)]
         m = self._ptgt
         m.time_boot_ms = _ms(now_us)
         # only position and yaw are controlled: velocity, acceleration and yaw rate are ignored
         m.type_mask = 0b0000101111111000
-        m.x, m.y, m.z = veh.target_pos
-        m.yaw = veh.target_yaw
+        m.x, m.y, m.z = st.target_pos
+        m.yaw = st.target_yaw
         return [m]
 
     def _build_prunefc_deform_status(self, now_us: int) -> list:
-        fw = self.fw
-        s = fw.state
-        if not s.valid:
+        fw = self.status   # the firmware as published
+        if not fw.state_valid:
             return []
         d = self._deform
         d.time_usec = now_us
-        lc, fc = fw.deform_command()
-        d.length_cmd = [float(v) for v in lc]
-        d.fold_cmd = [float(v) for v in fc]
-        d.length_meas = [float(v) for v in s.arms]
-        d.fold_meas = [float(v) for v in s.folds]
+        lc, fc = fw.length_cmd, fw.fold_cmd
+        d.length_cmd = list(lc)
+        d.fold_cmd = list(fc)
+        d.length_meas = fw.arms.tolist()
+        d.fold_meas = fw.folds.tolist()
+        af = self._airframe
         try:
-            d.min_singular = min_singular_value(wrench_map_for(fw.airframe, s.arms.astype(float), s.folds.astype(float)),
-                                                fw.airframe.arm_length_nominal)
+            d.min_singular = min_singular_value(wrench_map_for(af, fw.arms.astype(float), fw.folds.astype(float)),
+                                                af.arm_length_nominal)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             d.min_singular = float("nan")
         flags = 0
-        if np.any(np.abs(np.asarray(lc) - s.arms) > 1e-3) or np.any(np.abs(np.asarray(fc) - s.folds) > math.radians(0.2)):
+        if (np.any(np.abs(np.asarray(lc) - fw.arms) > 1e-3)
+                or np.any(np.abs(np.asarray(fc) - fw.folds) > math.radians(0.2))):
             flags |= _m.PRUNEFC_DEFORM_FLAGS_MOVING
-        if fw.vehicle.deform_refused:
+        if fw.deform_refused:
             flags |= _m.PRUNEFC_DEFORM_FLAGS_REFUSED
-        if fw.last_flags() & 0x07:
+        if fw.flags & FLAG_SATURATED:
             flags |= _m.PRUNEFC_DEFORM_FLAGS_SATURATED
         d.flags = flags
         return [d]
 
     def _build_prunefc_eso_state(self, now_us: int) -> list:
-        z1, z2, z3, u = self.fw.core.eso_state()
+        st = self.status
         e = self._eso
         e.time_usec = now_us
-        e.z1 = [float(v) for v in z1]
-        e.z2 = [float(v) for v in z2]
-        e.z3 = [float(v) for v in z3]
-        e.u = [float(v) for v in u]
+        e.z1 = list(st.eso_z1)
+        e.z2 = list(st.eso_z2)
+        e.z3 = list(st.eso_z3)
+        e.u = list(st.eso_u)
         return [e]
 
     def _build_prunefc_timing(self, now_us: int) -> list:
         out = []
-        for task_id, s in enumerate(self.fw.scheduler.summaries()):
+        for task_id, s in enumerate(self._timing.summaries()):
             out.append(_m.MAVLink_prunefc_timing_message(
                 now_us, task_id, s.name.encode()[:16], s.period_us, s.exec_min_us, s.exec_p50_us, s.exec_p99_us,
                 s.exec_max_us, s.runs & 0xFFFFFFFF, s.deadline_misses & 0xFFFFFFFF, s.overruns & 0xFFFFFFFF,
@@ -268,6 +303,6 @@ class Telemetry:
         from prunefc import __version__
         major, minor, patch = (int(x) for x in (__version__.split(".") + ["0", "0"])[:3])
         sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF   # FIRMWARE_VERSION_TYPE_OFFICIAL
-        uid = int(self.fw.sysid)
+        uid = self._sysid
         return _m.MAVLink_autopilot_version_message(caps, sw, 0, 0, 0, list(b"prunefc\0"), [0] * 8, [0] * 8,
                                                     0, 0, uid)

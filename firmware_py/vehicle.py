@@ -28,7 +28,15 @@ from dataclasses import dataclass
 
 from firmware_py.params import Param
 from prunefc.attitude import euler_from_quaternion
-from prunefc.wallclock import SYSTEM, WallClock
+from prunefc.conventions import (  # HEARTBEAT custom_mode values: one definition, shared with the ground station
+    MODE_ATTITUDE,
+    MODE_IDLE,
+    MODE_LAND,
+    MODE_NAMES,  # noqa: F401 - re-exported: firmware_py.vehicle.MODE_* name the vehicle's modes
+    MODE_POSITION,
+    MODE_TAKEOFF,
+)
+from prunefc.wallclock import WallClock
 
 # MAV_RESULT values (common.xml)
 ACCEPTED = 0
@@ -43,15 +51,6 @@ LANDED_ON_GROUND = 1
 LANDED_IN_AIR = 2
 LANDED_TAKEOFF = 3
 LANDED_LANDING = 4
-
-# custom_mode values in HEARTBEAT (docs/mavlink.md)
-MODE_IDLE = 0
-MODE_TAKEOFF = 1
-MODE_POSITION = 2
-MODE_ATTITUDE = 3
-MODE_LAND = 4
-MODE_NAMES = {MODE_IDLE: "IDLE", MODE_TAKEOFF: "TAKEOFF", MODE_POSITION: "POSITION",
-              MODE_ATTITUDE: "ATTITUDE", MODE_LAND: "LAND"}
 
 #: magic number of COMPONENT_ARM_DISARM param2 that forces a disarm in flight (as PX4 and ArduPilot)
 FORCE_DISARM_MAGIC = 21196
@@ -98,9 +97,10 @@ class Outcome:
 class Vehicle:
     """Arming, takeoff/land sequencing, setpoint checks and the geofence around one FlightCore."""
 
-    def __init__(self, core, airframe, wall: WallClock = SYSTEM) -> None:
+    def __init__(self, core, airframe, wall: WallClock) -> None:
         self.core = core
-        # the GCS-lost failsafe needs both firmware and wall time to pass (a held plant must not trip it)
+        # the GCS-lost failsafe needs both firmware and wall time to pass (a held plant must not trip it);
+        # firmware time comes with each call, wall time only from this clock
         self._wall = wall
         self.airframe = airframe
         self.values = {name: p.default for name, p in FIRMWARE_PARAMS.items()}
@@ -185,11 +185,11 @@ class Vehicle:
         """Measured yaw (rad), from the last finite quaternion."""
         return euler_from_quaternion(self._quat)[2]
 
-    # --- failsafes (issue 7; docs/mavlink.md "Failsafes") --------------------------------------------
-    def gcs_heartbeat(self, now_us: int, wall_s: float) -> None:
-        """A ground station's HEARTBEAT arrived."""
+    # --- failsafes (docs/mavlink.md "Failsafes") -----------------------------------------------------
+    def gcs_heartbeat(self, now_us: int) -> None:
+        """A ground station's HEARTBEAT arrived at firmware time ``now_us``."""
         self.gcs_seen_us = now_us
-        self.gcs_seen_wall = wall_s
+        self.gcs_seen_wall = self._wall.monotonic()
         if self.gcs_lost:
             self.gcs_lost = False
             self.events.append("GCS regained (the failsafe action stays until a new command)")
@@ -202,7 +202,7 @@ class Vehicle:
             c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
             if c < math.cos(math.radians(min(tilt_max, 180.0))):
                 tilt = math.degrees(math.acos(max(-1.0, min(1.0, c))))
-                self._failsafe_action(f"failsafe: tilt {tilt:.0f} deg beyond FS_TILT_MAX={tilt_max:g}")
+                self._failsafe_action(f"failsafe: tilt {tilt:.0f} deg beyond FS_TILT_MAX={tilt_max:g}", now_us)
                 return
         # attitude-target stream lost: hold the current position
         sp_to = vals["FS_SP_TIMEOUT"]
@@ -222,7 +222,7 @@ class Vehicle:
                         self._hold_here()
                     self.events.append(f"failsafe: GCS lost for {gcs_to:g} s, holding position")
             elif self.mode != MODE_LAND and now_us - self._gcs_lost_us > vals["FS_GCS_LAND_S"] * 1e6:
-                self.land()
+                self.land(now_us)
                 self.events.append("failsafe: GCS still lost, landing")
 
     def _hold_here(self) -> None:
@@ -232,11 +232,11 @@ class Vehicle:
         self.core.set_position_target(x, y, z, self.target_yaw)
         self.mode = MODE_POSITION
 
-    def _failsafe_action(self, reason: str) -> None:
+    def _failsafe_action(self, reason: str, now_us: int) -> None:
         self.failsafes += 1
         if int(self.values["FS_ACTION"]) == 1 and self.state_finite:
             if self.mode != MODE_LAND:
-                self.land()
+                self.land(now_us)
                 self.events.append(reason + ": landing")
         else:
             self._disarm()
@@ -355,8 +355,8 @@ class Vehicle:
         self.landed_state = LANDED_TAKEOFF
         return Outcome(ACCEPTED)
 
-    def land(self) -> Outcome:
-        """Descend at ``LND_SPEED`` from the current point, then disarm on the ground."""
+    def land(self, now_us: int) -> Outcome:
+        """Descend at ``LND_SPEED`` from the current point, from firmware time ``now_us``; disarm on the ground."""
         if not self.armed:
             return Outcome(TEMPORARILY_REJECTED, "land refused: disarmed")
         if self.mode == MODE_LAND:
@@ -364,7 +364,7 @@ class Vehicle:
         x, y, z = self.pos
         self.target_pos = (x, y, z)
         self.target_yaw = self.yaw
-        self._land_t0 = self.time_us
+        self._land_t0 = now_us
         self._land_z0 = z
         self._ground_since = None
         self.mode = MODE_LAND
@@ -411,8 +411,8 @@ class Vehicle:
             return f"height {h:.1f} m beyond GF_ALT_MAX={self.values['GF_ALT_MAX']:g} m"
         return ""
 
-    def attitude_setpoint(self, q, thrust: float, tilt_max: float) -> Outcome:
-        """An offboard attitude target: quaternion [w, x, y, z] and thrust normalised to [0, 1] of full thrust."""
+    def attitude_setpoint(self, q, thrust: float, tilt_max: float, now_us: int) -> Outcome:
+        """An offboard attitude target at firmware time ``now_us``: quaternion [w, x, y, z], thrust 0..1 of full."""
         if not self.armed:
             return Outcome(TEMPORARILY_REJECTED, "attitude target ignored: disarmed")
         w, x, y, z = (float(v) for v in q)
@@ -429,7 +429,7 @@ class Vehicle:
         thrust_n = thrust * self.max_thrust()
         self.target_att = (roll, pitch, yaw, thrust_n)
         self.core.set_attitude_target(roll, pitch, yaw, thrust_n)
-        self.att_sp_us = self.time_us
+        self.att_sp_us = now_us
         if self.mode == MODE_LAND:
             self.events.append("landing cancelled by a new attitude target")
         self.mode = MODE_ATTITUDE

@@ -1,7 +1,7 @@
 """The firmware over real sockets: parameter and command protocols, setpoints, streams, bad input.
 
 Each test runs the firmware (``firmware_py.app.Firmware``) in a thread against a
-fake lockstep plant (``test_firmware_support.FakePlant``: pymavlink framing and a
+fake lockstep plant (``support.fakes.FakePlant``: pymavlink framing and a
 real ``sim_bridge`` Plant) and a UDP GCS client, on free loopback ports.
 Oracles: the parameter table (``firmware_py.params``), float32 rounding,
 the common.xml ``MAV_RESULT`` semantics, the smallest singular value of the
@@ -305,7 +305,7 @@ def test_malformed_frames_are_counted_and_do_not_stop_the_firmware(tmp_path):
         dropped_gcs = r.fw.gcs_links[1].counters.rx_dropped
         assert dropped_gcs >= n_bad
         assert r.fw.hil.counters.rx_dropped >= plant.junk_sent // 2
-        assert ss.errors_comm == min(0xFFFF, r.fw.comm_errors_total()) or ss.errors_comm >= n_bad
+        assert ss.errors_comm == min(0xFFFF, r.fw.status.rx_dropped) or ss.errors_comm >= n_bad
         assert r.thread.is_alive()
     finally:
         r.close()

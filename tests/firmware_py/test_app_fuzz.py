@@ -4,7 +4,7 @@ While the vehicle hovers in lockstep, the GCS link receives random bytes,
 mutated valid frames (bit flips, truncation, wrong length byte, unknown ids)
 and valid messages carrying NaN, infinities and absurd values; the HIL link
 gets junk, damaged state frames and unknown ids between the plant's states.
-Pass criteria (issue 7): the firmware keeps answering every plant step (no
+Pass criteria: the firmware keeps answering every plant step (no
 tick skipped: the actuator stream has one frame per millisecond of plant
 time), the hover error stays within 5 cm, the vehicle's state is unchanged
 (armed, mode, targets, arm commands), and the drop counters grew by at
@@ -18,6 +18,7 @@ import math
 import numpy as np
 import pytest
 from support.fakes import FakePlant, m
+from support.fuzzing import malformed as malformed_frame
 from support.fuzzing import valid_but_absurd
 from support.rig import Rig, snapshot
 
@@ -44,7 +45,7 @@ def _fuzz(tmp_path, n_frames: int) -> None:
             if i % 3 == 2:
                 g.send_raw(valid_but_absurd(rng, g.mav))
             else:
-                g.send_raw(malformed(rng, good))
+                g.send_raw(malformed_frame(rng, good))
                 malformed += 1
             if i % 200 == 199:
                 r.wait_steps(plant.steps + 2)     # pace: count the firmware's drops, not the kernel's
@@ -63,7 +64,7 @@ def _fuzz(tmp_path, n_frames: int) -> None:
         since = g.mark()
         ss = g.wait("SYS_STATUS", timeout=20, since=since)
         # SYS_STATUS reports the count at its send time (saturating at 65535)
-        assert ss is not None and min(0xFFFF, malformed) <= ss.errors_comm <= min(0xFFFF, fw.comm_errors_total())
+        assert ss is not None and min(0xFFFF, malformed) <= ss.errors_comm <= min(0xFFFF, fw.status.rx_dropped)
         assert g.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == m.MAV_RESULT_ACCEPTED   # still answering
         print(f"fuzz: {n_frames} GCS frames ({malformed} malformed), {(k1 - k0) * 4} HIL junk items over "
               f"{k1 - k0} ticks, hover error max {np.max(np.linalg.norm(pos - target, axis=1)) * 100:.2f} cm")

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 from support.bench import Bench
 from support.fakes import FakePlant, m
+from support.fuzzing import malformed as malformed_frame
 from support.fuzzing import valid_but_absurd
 
 from prunefc import hilcodec
@@ -114,7 +115,7 @@ def _fuzz(tmp_path, n_frames: int, per_tick: int = 4) -> dict:
                     batch.append(valid_but_absurd(rng, mav))
                     absurd += 1
                 else:
-                    batch.append(malformed(rng, good))
+                    batch.append(malformed_frame(rng, good))
                     malformed += 1
                 sent += 1
             if batch:
@@ -135,7 +136,7 @@ def _fuzz(tmp_path, n_frames: int, per_tick: int = 4) -> dict:
         reports = [x for x in b.sent[sent0:] if x.get_type() == "SYS_STATUS"]
         assert reports and all(r.drop_rate_comm > 0 for r in reports)
         counts = [r.errors_comm for r in reports]       # since boot, saturating at 65535
-        assert counts == sorted(counts) and min(0xFFFF, malformed // 2) <= counts[-1] <= fw.comm_errors_total()
+        assert counts == sorted(counts) and min(0xFFFF, malformed // 2) <= counts[-1] <= fw.status.rx_dropped
         assert fw.internal_errors == 0
         ack, _ = b.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)       # still answering
         assert ack.result == m.MAV_RESULT_ACCEPTED
@@ -166,17 +167,17 @@ def test_drop_rate_and_error_count_match_what_was_sent(tmp_path):
     b = Bench(tmp_path)
     mav = m.MAVLink(None, srcSystem=255, srcComponent=190)
     try:
-        b.fw.comm_window()                                   # start a fresh window
-        total0 = b.fw.comm_errors_total()
+        b.fw.request(m.MAVLINK_MSG_ID_SYS_STATUS)            # start a fresh window
+        total0 = b.fw.status.rx_dropped
         hb = m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 8, 0, 0, 0, 3)
         for i in range(30):
             b.deliver(hb.pack(mav))                          # 30 good
         for i in range(10):
             b.deliver(hb.pack(mav)[:-3])                     # 10 truncated: one dropped frame each
-        ss = b.fw.telemetry.build(m.MAVLINK_MSG_ID_SYS_STATUS, b.fw.now_us())[0]
+        ss = b.fw.request(m.MAVLINK_MSG_ID_SYS_STATUS)[0]
         assert ss.drop_rate_comm == round(10000 * 10 / 40)
         assert ss.errors_comm == total0 + 10
-        ss = b.fw.telemetry.build(m.MAVLINK_MSG_ID_SYS_STATUS, b.fw.now_us())[0]
+        ss = b.fw.request(m.MAVLINK_MSG_ID_SYS_STATUS)[0]
         assert ss.drop_rate_comm == 0 and ss.errors_comm == total0 + 10     # rate per window, count since boot
     finally:
         b.close()

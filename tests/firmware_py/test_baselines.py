@@ -14,7 +14,13 @@ import pytest
 from firmware_py import alloc, lqr, pid
 from firmware_py import params as P
 from prunefc.airframe import load_airframe
-from prunefc.conventions import FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_SAT_YAW, FLAG_SATURATED, FLAG_TILT_LIMIT
+from prunefc.conventions import (
+    FLAG_SAT_RP,
+    FLAG_SAT_THRUST,
+    FLAG_SAT_YAW,
+    FLAG_SATURATED,
+    FLAG_TILT_LIMIT,
+)
 from prunefc.geometry import wrench_map_for
 from sim_bridge.plant import quaternion_from_euler, rotation_matrix
 

@@ -14,7 +14,7 @@ the telemetry intervals, compared before and after).
 
 The oracle is the documentation's result rule and ranges, not the code: each
 row says what a user would expect.  The firmware runs in-process
-(``_reliability_bench.Bench``), so the ~240 cases take about two seconds.
+(``support.bench.Bench``), so the ~240 cases take about two seconds.
 """
 from __future__ import annotations
 

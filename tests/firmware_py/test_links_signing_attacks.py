@@ -1,4 +1,4 @@
-"""Signing under attack and across restarts (issue 7), beyond tests/test_firmware_signing.py.
+"""Signing under attack and across restarts, beyond tests/firmware_py/test_links_signing.py.
 
 - A forged frame (wrong key) that spoofs the ground station's stream id with a
   huge timestamp must not lock the genuine ground station out (pymavlink
@@ -210,7 +210,7 @@ def test_the_key_never_reaches_stderr_a_repr_or_the_timestamp_file(tmp_path, cap
     text = out + err + repr(cfg) + str(vars(args).get("signing_key"))
     stored = open(str(tmp_path / "p.param.sigts"), "rb").read()
     for needle in (key.hex(), key.hex().upper(), "correct horse"):
-        assert needle not in out + err + repr(cfg)
+        assert needle not in text
     assert key not in stored and key.hex().encode() not in stored
     assert "[firmware" in err            # stderr did carry the firmware's log lines
 

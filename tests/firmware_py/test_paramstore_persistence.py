@@ -1,4 +1,4 @@
-"""Persistence under crashes (issue 7): kill -9 during writes, damaged or unreadable stores, torn tlogs.
+"""Persistence under crashes: kill -9 during writes, damaged or unreadable stores, torn tlogs.
 
 - A child process rewrites the real parameter store (every parameter of the
   firmware's table) and reserves signing timestamps in a tight loop, printing

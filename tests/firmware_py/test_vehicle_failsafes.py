@@ -1,6 +1,6 @@
 """Each failsafe, in simulated time, in-process: trigger, behaviour, STATUSTEXT, and recovery.
 
-The plant is scripted (``_reliability_bench.Bench`` feeds states), so the
+The plant is scripted (``support.bench.Bench`` feeds states), so the
 trigger instants are exact: the oracle is the documented parameter (the
 failsafe fires on the first tick past its timeout, not before) and the
 documented action and recovery of docs/mavlink.md's failsafe table.  Rotor
