@@ -43,7 +43,12 @@ from prunefc.wallclock import SYSTEM, WallClock
 
 from .commands import CommandProtocol
 from .errors import GcsError
-from .flight import ATTITUDE_ONLY_MASK, POSITION_NO_YAW_MASK, POSITION_YAW_MASK, FlightActions
+from .flight import (
+    ATTITUDE_ONLY_MASK,
+    POSITION_NO_YAW_MASK,
+    POSITION_YAW_MASK,
+    FlightActions,
+)
 from .inbox import Inbox
 from .link import Link
 from .params import ParamProtocol

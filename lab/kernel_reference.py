@@ -18,8 +18,14 @@ import numpy as np
 
 from prunefc import geometry
 from prunefc.attitude import euler_from_quaternion
-from prunefc.conventions import (FLAG_ALLOC_REFUSE, FLAG_DISARMED, FLAG_SAT_RP, FLAG_SAT_THRUST, FLAG_SAT_YAW,
-                                 FLAG_TILT_LIMIT)
+from prunefc.conventions import (
+    FLAG_ALLOC_REFUSE,
+    FLAG_DISARMED,
+    FLAG_SAT_RP,
+    FLAG_SAT_THRUST,
+    FLAG_SAT_YAW,
+    FLAG_TILT_LIMIT,
+)
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 CHANNEL_FIELDS = ("td_r", "td_h", "delta", "beta01", "beta02", "beta03", "b",

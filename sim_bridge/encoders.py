@@ -16,8 +16,18 @@ import numpy as np
 from prunefc import hilcodec
 from prunefc.mavwire import Framer, Layout
 
-from .sensors import (COS_HOME_LAT, EARTH_RADIUS_M, HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MAG_NED, geodetic,
-                      ground_speed_cm, magnetometer_body, pressure_hpa)
+from .sensors import (
+    COS_HOME_LAT,
+    EARTH_RADIUS_M,
+    HOME_ALT_M,
+    HOME_LAT_DEG,
+    HOME_LON_DEG,
+    MAG_NED,
+    geodetic,
+    ground_speed_cm,
+    magnetometer_body,
+    pressure_hpa,
+)
 
 #: the sim's MAVLink identity, on the HIL link and the control port alike
 SIM_SYSID = 1

@@ -55,7 +55,14 @@ from prunefc.wallclock import SYSTEM, WallClock
 
 from .control_port import ControlPort
 from .encoders import SIM_COMPID, SIM_SYSID, StateEncoder
-from .sensors import EARTH_RADIUS_M, HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MAG_NED_GAUSS, pressure_hpa
+from .sensors import (
+    EARTH_RADIUS_M,
+    HOME_ALT_M,
+    HOME_LAT_DEG,
+    HOME_LON_DEG,
+    MAG_NED_GAUSS,
+    pressure_hpa,
+)
 from .world import World, WorldClock, usec
 
 # public names, including those now defined in .sensors and .encoders (still imported from here)
