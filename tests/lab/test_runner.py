@@ -268,9 +268,10 @@ def test_mavlink_lockstep_run_is_bit_identical_to_the_in_process_loop(name):
     assert all(ok for *_, ok in runner.floor_checks(r)), runner.floor_checks(r)
 
 
-# deform-quad-fold's floor is checked through the CLI test below; the other deform runs are slow
-# (wind-4 runs the same wind as eso-disturbance; it is in the slow set)
-MAVLINK_FLOORS = ["position-step", "deform-single-fold", "eso-disturbance"]
+# Through MAVLink in the default set: position-step here, pruning-force and attitude-step in the
+# bit-identity test above (which checks the floors on the MAVLink trajectory too), deform-quad-fold
+# through the CLI test below; every scenario's floors in process. The other MAVLink runs are slow.
+MAVLINK_FLOORS = ["position-step"]
 
 
 @needs_mavlink
@@ -285,7 +286,8 @@ def test_adrc_float32_meets_the_issue_floors_through_mavlink_lockstep(name):
 
 @pytest.mark.slow
 @needs_mavlink
-@pytest.mark.parametrize("name", ["deform-single-extend", "deform-double-extend", "deform-double-fold", "wind-4"])
+@pytest.mark.parametrize("name", ["deform-single-fold", "eso-disturbance", "deform-single-extend",
+                                  "deform-double-extend", "deform-double-fold", "wind-4"])
 def test_remaining_floors_through_mavlink_lockstep(name):
     r = runner.run_scenario(name, transport="mavlink")
     assert all(ok for *_, ok in runner.floor_checks(r))

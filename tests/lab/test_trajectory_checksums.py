@@ -8,7 +8,7 @@ platform's build (the C is compiled with ``-ffp-contract=off``, but libm and num
 SIMD paths may differ elsewhere); on another platform record them again first, from a
 commit known to be right, with ``PRUNEFC_RECORD_CHECKSUMS=1``.
 
-ADRC runs in the default set; the numpy baselines (slow in Python) under ``-m slow``.
+ADRC float32 runs in the default set; the fixed-point build and the numpy baselines under ``-m slow``.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "trajectory_checksums.json
 FIELDS = ("time", "position", "velocity", "euler", "rotor_speed", "rotor_cmd", "arm_lengths", "fold_angles",
           "arm_length_cmd", "fold_cmd", "eso_z3", "dist_force", "dist_moment", "setpoint", "att_ref", "mode", "flags")
 RECORDED = json.loads(DATA.read_text())
-CONFIGS = [("adrc", "float32"), ("adrc", "fixed"),
+CONFIGS = [("adrc", "float32"), pytest.param("adrc", "fixed", marks=pytest.mark.slow),
            pytest.param("pid", "float32", marks=pytest.mark.slow), pytest.param("lqr", "float32", marks=pytest.mark.slow)]
 
 
