@@ -22,12 +22,12 @@ demo: $(STAMP)
 	$(VENV)/bin/prunefc demo
 
 # one pytest worker per core (pytest-xdist); every test picks free ports and waits on conditions, so
-# they run side by side; tests that share an expensive cached result are one xdist_group
+# they run side by side; worksteal rebalances the long tests at the end
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup
+	$(PY) -m pytest -q -n auto --dist worksteal
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup -m ''
+	$(PY) -m pytest -q -n auto --dist worksteal -m ''
 
 bench: $(STAMP)
 	$(VENV)/bin/prunefc bench

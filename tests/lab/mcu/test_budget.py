@@ -7,9 +7,7 @@ import json
 import pytest
 from support.mcu import budget, require_mcu_tools
 
-# one worker measures each target once (the budgets are cached per process; `make test` runs
-# pytest-xdist with --dist loadgroup)
-pytestmark = [pytest.mark.mcu, pytest.mark.xdist_group("mcu_budget")]
+pytestmark = pytest.mark.mcu
 FPU_TARGETS = ["stm32f405", "stm32h743"]
 
 
