@@ -198,7 +198,7 @@ def test_pid_at_rest_on_target_outputs_hover():
 
 # ------------------------------------------------------------------ flight figures (reported)
 @pytest.mark.parametrize("controller", ["pid", "lqr"])
-def test_baseline_flies_the_issue_scenarios_and_reports_figures(controller):
+def test_baseline_flies_the_acceptance_scenarios_and_reports_figures(controller):
     pytest.importorskip("cext._kernels")
     from lab import loop, metrics
     target = (2.0, 4.0, -6.0)

@@ -26,7 +26,7 @@ def out(tmp_path_factory):
     return d
 
 
-def test_results_json_has_every_run_with_the_issues_keys(out):
+def test_results_json_has_every_run_with_the_documented_keys(out):
     doc = json.loads((out / "results.json").read_text())
     runs = {(r["scenario"], r["controller"]) for r in doc["runs"]}
     assert runs == {(s, c) for s in ("deform-quad-fold", "pruning-force") for c in ("adrc", "pid", "lqr")}

@@ -131,7 +131,7 @@ def test_pitch_recovery_time_is_measured_against_the_pitch_reference_after_the_c
     assert m["pitch_recovery_s"] == pytest.approx(tau * math.log(6.0), abs=2e-3)
 
 
-def test_json_record_has_the_issues_keys_and_no_non_finite_numbers():
+def test_json_record_has_the_documented_keys_and_no_non_finite_numbers():
     r = runner.RunResult("x", "adrc", "float32", "inprocess", 1.0, 0.1, 1000, 0,
                          {"pos_err_final_m": 0.01, "settling_time_s": float("inf"), "eso_corr": float("nan"),
                           "overshoot_pct": None})
@@ -148,7 +148,7 @@ FLOOR_SCENARIOS = ["position-step", "deform-single-extend", "deform-single-fold"
 
 @needs_cext
 @pytest.mark.parametrize("name", FLOOR_SCENARIOS)
-def test_adrc_float32_meets_the_issue_floors_in_process(name):
+def test_adrc_float32_meets_the_floors_in_process(name):
     r = runner.run_scenario(name, controller="adrc", kernels="float32", quick=True)
     assert not r.notes, r.notes                  # no command was refused
     checks = runner.floor_checks(r)
@@ -172,7 +172,7 @@ def test_a_deform_run_really_deformed_and_the_metric_is_the_plants_truth():
 @needs_cext
 @pytest.mark.skipif(not kernels_available("fixed"), reason="fixed-point kernels (cext._kernels_fixed) not built")
 @pytest.mark.parametrize("name", FLOOR_SCENARIOS)
-def test_adrc_fixed_point_meets_the_issue_floors_in_process(name):
+def test_adrc_fixed_point_meets_the_floors_in_process(name):
     r = runner.run_scenario(name, controller="adrc", kernels="fixed", quick=True)
     missed = [(m, op, b, v) for m, b, op, v, ok in runner.floor_checks(r) if not ok]
     assert not missed, missed
@@ -276,7 +276,7 @@ MAVLINK_FLOORS = ["position-step"]
 
 @needs_mavlink
 @pytest.mark.parametrize("name", MAVLINK_FLOORS)
-def test_adrc_float32_meets_the_issue_floors_through_mavlink_lockstep(name):
+def test_adrc_float32_meets_the_floors_through_mavlink_lockstep(name):
     r = runner.run_scenario(name, transport="mavlink", quick=True)
     checks = runner.floor_checks(r)
     missed = [(m, op, b, v) for m, b, op, v, ok in checks if not ok]
