@@ -38,20 +38,20 @@ def test_kill_9_plant_in_flight_firmware_reports_it_and_resynchronises_with_a_ne
             assert t_before > 0
             t0 = time.monotonic()
             st.sim.send_signal(signal.SIGKILL)
-            st.sim.wait(10)
-            v.wait_until(lambda: any("plant link silent" in t for t in v.statustexts_since(t0)), 20,
+            st.sim.wait(DEADLINE_S)
+            v.wait_until(lambda: any("plant link silent" in t for t in v.statustexts_since(t0)), DEADLINE_S,
                          "the firmware's 'plant link silent'")
-            v.wait_until(lambda: v.latest["HEARTBEAT"].system_status == m.MAV_STATE_CRITICAL, 10,
+            v.wait_until(lambda: v.latest["HEARTBEAT"].system_status == m.MAV_STATE_CRITICAL, DEADLINE_S,
                          "a CRITICAL heartbeat while armed without a plant")
             assert st.fw.poll() is None, "the firmware died with its plant"
             # a new plant process on the same port, from t = 0
             st.sim = subprocess.Popen(st.sim_command(), stdout=subprocess.PIPE, stderr=st._out("sim2"), text=True)
-            st._read_ready(30)
+            st._read_ready(DEADLINE_S)
             t1 = time.monotonic()
             v.wait_until(lambda: any("went backwards" in t or "plant connected" in t
-                                     for t in v.statustexts_since(t1)), 30, "the firmware noticing the new plant")
+                                     for t in v.statustexts_since(t1)), DEADLINE_S, "the firmware noticing the new plant")
             v.wait_until(lambda: v.latest["HEARTBEAT"].system_status == m.MAV_STATE_ACTIVE and
-                         v.time_boot_ms > t_before + 500, 30, "lockstep with the new plant")
+                         v.time_boot_ms > t_before + 500, DEADLINE_S, "lockstep with the new plant")
             assert v.time_boot_ms > t_before, "the firmware clock ran backwards"
             v.disarm(force=True)                          # the new plant stands on its ground
             v.sleep(0.5)
@@ -95,7 +95,7 @@ def test_signed_firmware_process_killed_and_restarted_keeps_a_monotonic_stream(t
         first = stamps(g)
         assert first and g.parser.signing.reject_count == 0
         proc.send_signal(signal.SIGKILL)
-        proc.wait(10)
+        proc.wait(DEADLINE_S)
         reserved = SigningTimestampStore(str(store) + ".sigts").load()
         assert reserved > max(first)                      # reserved ahead of everything the dead run sent
         plant.stop()

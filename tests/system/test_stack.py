@@ -255,7 +255,7 @@ def test_up_starts_both_and_ctrl_c_leaves_no_orphan(tmp_path):
         pids = [int(w) for w in text.split("pid ")[1:3] for w in [w.split(",")[0].split()[0]]]
         assert f"tcp:127.0.0.1:{ports[0]}" in text
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        assert proc.wait(timeout=DEADLINE_S) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
