@@ -54,21 +54,25 @@ def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
                       sim_args=sim_args, fw_args=list(args.fw_arg))
     stack = Stack(cfg)
     stopping = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stopping.set())
+    # Ctrl-C and SIGTERM only set the event: a KeyboardInterrupt raised at an arbitrary point (inside
+    # the start, a print or a child poll) could skip the teardown or leave it half done
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.set())
     try:
         stack.start()
     except (StackError, OSError) as exc:
+        stack.stop()
         print(f"prunefc up: {exc}", file=sys.stderr)
         return 1
-    mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
-    print(f"prunefc up: sim pid {stack.sim.pid}, firmware pid {stack.fw.pid}, {mode}", flush=True)
-    for name, where in stack.endpoints().items():
-        print(f"  {name:<12} {where}", flush=True)
-    print(f"  try: prunefc gcs --connect udpout:127.0.0.1:{stack.api_port} status   "
-          f"| mavproxy.py --master udpin:{args.gcs_remote}", flush=True)
-    print("Ctrl-C stops both.", flush=True)
     code = 0
     try:
+        mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
+        print(f"prunefc up: sim pid {stack.sim.pid}, firmware pid {stack.fw.pid}, {mode}", flush=True)
+        for name, where in stack.endpoints().items():
+            print(f"  {name:<12} {where}", flush=True)
+        print(f"  try: prunefc gcs --connect udpout:127.0.0.1:{stack.api_port} status   "
+              f"| mavproxy.py --master udpin:{args.gcs_remote}", flush=True)
+        print("Ctrl-C stops both.", flush=True)
         while not stopping.is_set():
             if not stack.alive():
                 which = "simulator" if stack.sim.poll() is not None else "firmware"
@@ -77,8 +81,6 @@ def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
                 code = 1
                 break
             wall.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
     finally:
         stack.stop()
     print("prunefc up: stopped", flush=True)
