@@ -36,6 +36,7 @@ from cext.pfc_est cimport (
     PFC_EST_MAG_REJECT, PFC_EST_MAX_DELAY, PFC_EST_NUMERIC, PFC_EST_NX, PFC_EST_PARAMS_NFIELDS,
     PFC_EST_POS_HORIZ_ABS, PFC_EST_POS_HORIZ_REL, PFC_EST_POS_VERT_ABS, PFC_EST_VELOCITY_HORIZ,
     PFC_EST_VELOCITY_VERT, PFC_SENS_BARO, PFC_SENS_GPS, PFC_SENS_IMU, PFC_SENS_MAG, PFC_SENS_NFLOATS,
+    PFC_EST_GPS_YAW, PFC_EST_GPS_YAW_REJECT, PFC_EST_JOB_GPS_YAW, PFC_SENS_GPS_YAW,
     pfc_est_output_size, pfc_est_output_t, pfc_est_params_default, pfc_est_params_size, pfc_est_params_t,
     pfc_est_reset, pfc_est_sens_size, pfc_est_state_size, pfc_est_state_t, pfc_est_step, pfc_sens_t,
 )
@@ -369,14 +370,16 @@ EST_PARAM_NAMES = ("type", "dt", "g", "mag_n", "mag_e", "mag_d", "gyr_noise", "a
                    "baro_noise", "mag_noise", "gps_p_gate", "gps_v_gate", "baro_gate", "mag_gate",
                    "gps_tout", "aid_tout", "baro_tau", "baro_fuse", "pred_div", "init_pos", "init_vel",
                    "init_tilt", "init_yaw", "init_gb", "init_ab", "gb_lim", "ab_lim",
-                   "cf_att_p", "cf_att_i", "cf_hdg_p", "cf_pos_w", "cf_baro_w", "out_tau")
+                   "cf_att_p", "cf_att_i", "cf_hdg_p", "cf_pos_w", "cf_baro_w", "out_tau",
+                   "gps_yaw_use", "gps_yaw_noise", "gps_yaw_gate")
 EST_PARAM_INDEX = {n: i for i, n in enumerate(EST_PARAM_NAMES)}
 assert len(EST_PARAM_NAMES) == PFC_EST_PARAMS_NFIELDS
 assert pfc_est_params_size() == 4 * PFC_EST_PARAMS_NFIELDS
 
 #: pfc_sens_t float words: name -> slice (the word after them is the `updated` bit mask)
 SENS_LAYOUT = {"gyro": slice(0, 3), "accel": slice(3, 6), "mag": slice(6, 9), "baro_alt": 9,
-               "gps_pos": slice(10, 13), "gps_vel": slice(13, 16), "gps_eph": 16, "gps_epv": 17}
+               "gps_pos": slice(10, 13), "gps_vel": slice(13, 16), "gps_eph": 16, "gps_epv": 17,
+               "gps_yaw": 18}
 SENS_NFLOATS = PFC_SENS_NFLOATS
 assert pfc_est_sens_size() == 4 * (SENS_NFLOATS + 1)
 #: pfc_est_output_t float words (the word after them is the status)
@@ -391,6 +394,7 @@ SENS_IMU = PFC_SENS_IMU
 SENS_MAG = PFC_SENS_MAG
 SENS_BARO = PFC_SENS_BARO
 SENS_GPS = PFC_SENS_GPS
+SENS_GPS_YAW = PFC_SENS_GPS_YAW
 EST_ATTITUDE = PFC_EST_ATTITUDE
 EST_VELOCITY_HORIZ = PFC_EST_VELOCITY_HORIZ
 EST_VELOCITY_VERT = PFC_EST_VELOCITY_VERT
@@ -407,9 +411,12 @@ EST_HGT_REJECT = PFC_EST_HGT_REJECT
 EST_GPS_TIMEOUT = PFC_EST_GPS_TIMEOUT
 EST_NUMERIC = PFC_EST_NUMERIC
 EST_CF_ACTIVE = PFC_EST_CF_ACTIVE
-#: heavy job of a tick (Estimator.job): none, covariance prediction, GPS, mag, baro fusion
+EST_GPS_YAW = PFC_EST_GPS_YAW
+EST_GPS_YAW_REJECT = PFC_EST_GPS_YAW_REJECT
+#: heavy job of a tick (Estimator.job): none, covariance prediction, GPS, heading (mag or GNSS), baro fusion
 EST_JOBS = {PFC_EST_JOB_NONE: "none", PFC_EST_JOB_PRED: "predict", PFC_EST_JOB_GPS: "gps_vel",
-            PFC_EST_JOB_GPS_POS: "gps_pos", PFC_EST_JOB_MAG: "mag", PFC_EST_JOB_BARO: "baro"}
+            PFC_EST_JOB_GPS_POS: "gps_pos", PFC_EST_JOB_MAG: "mag", PFC_EST_JOB_BARO: "baro",
+            PFC_EST_JOB_GPS_YAW: "gps_yaw"}
 EST_NX = PFC_EST_NX
 EST_HIST_SPAN_TICKS = PFC_EST_HIST_LEN * PFC_EST_HIST_DIV
 EST_MAX_DELAY = PFC_EST_MAX_DELAY
@@ -506,7 +513,7 @@ cdef class Estimator:
         return pfc_est_step(self._s, self._p, time_usec, self._in, self._out)
 
     def step_packed(self, uint64_t time_usec, const float[::1] sens, uint32_t updated):
-        """One tick from a packed float32 vector in SENS_LAYOUT order (18 words)."""
+        """One tick from a packed float32 vector in SENS_LAYOUT order (SENS_NFLOATS words)."""
         cdef int i
         cdef float *dst = <float *> self._in
         for i in range(PFC_SENS_NFLOATS):
@@ -516,8 +523,10 @@ cdef class Estimator:
 
     def step_values(self, uint64_t time_usec, const float[::1] gyro, const float[::1] accel,
                     const float[::1] mag, float baro_alt, const float[::1] gps_pos,
-                    const float[::1] gps_vel, float gps_eph, float gps_epv, uint32_t updated):
-        """One tick from separate float32 arrays (3 each) and scalars."""
+                    const float[::1] gps_vel, float gps_eph, float gps_epv, uint32_t updated,
+                    float gps_yaw=0.0):
+        """One tick from separate float32 arrays (3 each) and scalars (``gps_yaw`` read only
+        with the SENS_GPS_YAW bit)."""
         cdef int i
         for i in range(3):
             self._in.gyro[i] = gyro[i]; self._in.accel[i] = accel[i]; self._in.mag[i] = mag[i]
@@ -525,13 +534,14 @@ cdef class Estimator:
         self._in.baro_alt = baro_alt
         self._in.gps_eph = gps_eph
         self._in.gps_epv = gps_epv
+        self._in.gps_yaw = gps_yaw
         self._in.updated = updated
         return pfc_est_step(self._s, self._p, time_usec, self._in, self._out)
 
     def run(self, const uint64_t[::1] time_usec, const float[:, ::1] sens, const uint32_t[::1] updated,
             float[:, ::1] out, uint32_t[::1] status, float[:, :, ::1] cov=None, int cov_every=0,
             int[::1] jobs=None):
-        """Run a whole recorded sensor trace in C, one tick per row (sens rows of 18 as
+        """Run a whole recorded sensor trace in C, one tick per row (sens rows of SENS_NFLOATS as
         :meth:`step_packed`): output words (n, 32) and status (n,) out; every ``cov_every``
         ticks the full covariance into ``cov`` (n // cov_every, 15, 15); the job per tick."""
         cdef Py_ssize_t k, n = time_usec.shape[0], r = 0

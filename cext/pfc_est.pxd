@@ -13,6 +13,7 @@ cdef extern from "pfc_est.h":
         float gps_vel[3]
         float gps_eph
         float gps_epv
+        float gps_yaw
         uint32_t updated
     ctypedef struct pfc_est_output_t:
         float pos[3]
@@ -46,14 +47,16 @@ cdef extern from "pfc_est.h":
         int32_t yaw_aligned
         uint32_t latched
 
-    uint32_t PFC_SENS_IMU, PFC_SENS_MAG, PFC_SENS_BARO, PFC_SENS_GPS
+    uint32_t PFC_SENS_IMU, PFC_SENS_MAG, PFC_SENS_BARO, PFC_SENS_GPS, PFC_SENS_GPS_YAW
     int PFC_SENS_NFLOATS, PFC_EST_PARAMS_NFIELDS, PFC_EST_NX, PFC_EST_HIST_LEN, PFC_EST_HIST_DIV
     float PFC_EST_MAX_DELAY
     uint32_t PFC_EST_ATTITUDE, PFC_EST_VELOCITY_HORIZ, PFC_EST_VELOCITY_VERT, PFC_EST_POS_HORIZ_REL
     uint32_t PFC_EST_POS_HORIZ_ABS, PFC_EST_POS_VERT_ABS, PFC_EST_GPS_GLITCH, PFC_EST_ACCEL_ERROR
     uint32_t PFC_EST_ALIGNED, PFC_EST_DIVERGED, PFC_EST_BAD_INPUT, PFC_EST_MAG_REJECT
     uint32_t PFC_EST_HGT_REJECT, PFC_EST_GPS_TIMEOUT, PFC_EST_NUMERIC, PFC_EST_CF_ACTIVE
+    uint32_t PFC_EST_GPS_YAW, PFC_EST_GPS_YAW_REJECT
     int PFC_EST_JOB_NONE, PFC_EST_JOB_PRED, PFC_EST_JOB_GPS, PFC_EST_JOB_GPS_POS, PFC_EST_JOB_MAG, PFC_EST_JOB_BARO
+    int PFC_EST_JOB_GPS_YAW
 
     void pfc_est_params_default(pfc_est_params_t *p)
     void pfc_est_reset(pfc_est_state_t *s, const pfc_est_params_t *p)

@@ -14,9 +14,9 @@ output struct as float32 views, so that a tick creates no Python objects::
     est.status, est.healthy, est.report()
 
 ``sens`` is any object with float32 ``gyro``, ``accel``, ``mag``, ``gps_pos``,
-``gps_vel`` (3 each), scalars ``baro_alt``, ``gps_eph``, ``gps_epv`` and the
-``updated`` bits (``SENS_*``); or a packed float32 vector in ``SENS_LAYOUT``
-order (18 words, or 19 with the bits as the last word); or ``est.sens``, the C
+``gps_vel`` (3 each), scalars ``baro_alt``, ``gps_eph``, ``gps_epv``, ``gps_yaw``
+and the ``updated`` bits (``SENS_*``); or a packed float32 vector in ``SENS_LAYOUT``
+order (19 words, or 20 with the bits as the last word); or ``est.sens``, the C
 input struct itself (fill its views in place, no copy).
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ else:
 
 F32 = np.float32
 
-SENS_IMU, SENS_MAG, SENS_BARO, SENS_GPS = 1, 2, 4, 8
+SENS_IMU, SENS_MAG, SENS_BARO, SENS_GPS, SENS_GPS_YAW = 1, 2, 4, 8, 16
 
 #: firmware parameter name -> pfc_est_params_t field, for the estimator rows of the table
 PARAM_FIELDS: dict[str, str] = {p.name: p.field[4:] for p in P.PARAMS.values() if p.field.startswith("est.")}
@@ -104,6 +104,14 @@ class SensorSample:
     def gps_epv(self, v: float) -> None:
         self._buf[17] = v
 
+    @property
+    def gps_yaw(self) -> float:
+        return float(self._buf[18])
+
+    @gps_yaw.setter
+    def gps_yaw(self, v: float) -> None:
+        self._buf[18] = v
+
 
 class OnboardEstimator:
     """The C estimator with the firmware's parameters; see the module docstring."""
@@ -143,9 +151,9 @@ class OnboardEstimator:
         if isinstance(sens, np.ndarray):
             if sens.shape[0] > self._k.SENS_NFLOATS:
                 return e.step_packed(time_usec, sens[:self._k.SENS_NFLOATS], int(sens[self._k.SENS_NFLOATS]))
-            raise ValueError("a packed sensor vector needs the updated bits as word 18")
+            raise ValueError(f"a packed sensor vector needs the updated bits as word {self._k.SENS_NFLOATS}")
         return e.step_values(time_usec, sens.gyro, sens.accel, sens.mag, sens.baro_alt, sens.gps_pos,
-                             sens.gps_vel, sens.gps_eph, sens.gps_epv, sens.updated)
+                             sens.gps_vel, sens.gps_eph, sens.gps_epv, sens.updated, getattr(sens, "gps_yaw", 0.0))
 
     @property
     def status(self) -> int:
@@ -163,7 +171,7 @@ class OnboardEstimator:
 
     @property
     def aligned(self) -> bool:
-        """Tilt aligned from the accelerometer and yaw from the magnetometer."""
+        """Tilt aligned from the accelerometer and yaw from the magnetometer (or the GNSS heading)."""
         return bool(self._est.status & self._k.EST_ALIGNED)
 
     def report(self) -> tuple[int, tuple[float, float, float, float], tuple[float, float]]:
@@ -176,7 +184,7 @@ class OnboardEstimator:
 
     @property
     def job(self) -> str:
-        """The heavy job the last tick ran: none, predict, gps_vel, gps_pos, mag, baro."""
+        """The heavy job the last tick ran: none, predict, gps_vel, gps_pos, mag, gps_yaw, baro."""
         return self._k.EST_JOBS[self._est.job]
 
     @property

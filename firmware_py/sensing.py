@@ -30,6 +30,7 @@ SENS_IMU = 1
 SENS_MAG = 2
 SENS_BARO = 4
 SENS_GPS = 8
+SENS_GPS_YAW = 16
 
 #: HIL_SENSOR.fields_updated groups that must all be set for a sample to count
 _IMU_BITS = 0x3F
@@ -58,12 +59,14 @@ class SensorInput:
         self.gps_vel = np.zeros(3, dtype=F32)
         self.gps_eph = F32(0.0)
         self.gps_epv = F32(0.0)
+        self.gps_yaw = F32(0.0)    # rad from true north, valid with SENS_GPS_YAW (a dual-antenna heading)
         self.enc_lengths = np.zeros(4, dtype=F32)
         self.enc_folds = np.zeros(4, dtype=F32)
         self.updated = 0
         self.t_sensor = -1
         self.t_encoders = -1
         self.rejected = 0          # readings refused (non-finite, no 3D fix)
+        self.gps_raw: tuple | None = None   # the latest HIL_GPS wire fields as received (GPS_RAW_INT, status)
 
     @property
     def complete_time(self) -> int:
@@ -91,6 +94,7 @@ class SensorInput:
 
     def on_hil_gps(self, f: tuple) -> None:
         """``HIL_GPS`` wire fields: time, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix_type, sats, id, yaw."""
+        self.gps_raw = f
         if f[11] < _FIX_3D:
             self.rejected += 1
             return
@@ -99,6 +103,11 @@ class SensorInput:
         self.gps_eph = F32(f[4] * 0.01)
         self.gps_epv = F32(f[5] * 0.01)
         self.updated |= SENS_GPS
+        yaw_cdeg = f[14]
+        if 0 < yaw_cdeg <= 36000:              # HIL_GPS.yaw: 0 unknown, 36000 north
+            deg = (yaw_cdeg % 36000) * 0.01
+            self.gps_yaw = F32(math.radians(deg - 360.0 if deg > 180.0 else deg))
+            self.updated |= SENS_GPS_YAW
 
     def on_encoders(self, f: tuple) -> None:
         """``PRUNEFC_HIL_ENCODERS`` wire fields: time, length[4], fold[4]."""

@@ -274,7 +274,15 @@ def gps_fields(t_usec: int, fix) -> tuple:
             _clip_int(fix.alt_m * 1000.0, -2**31, 2**31 - 1),
             _clip_int(fix.eph_m * 100.0, 0, 65535), _clip_int(fix.epv_m * 100.0, 0, 65535), speed,
             _clip_int(vn * 100.0, -32768, 32767), _clip_int(ve * 100.0, -32768, 32767),
-            _clip_int(vd * 100.0, -32768, 32767), cog, int(fix.satellites), 0, 0)
+            _clip_int(vd * 100.0, -32768, 32767), cog, int(fix.satellites), 0, _yaw_cdeg(getattr(fix, "yaw_deg", None)))
+
+
+def _yaw_cdeg(yaw_deg: float | None) -> int:
+    """``HIL_GPS.yaw``: centidegrees from true north, 0 for "no heading", so north is sent as 36000."""
+    if yaw_deg is None:
+        return 0
+    c = int(round(yaw_deg * 100.0)) % 36000
+    return c if c else 36000
 
 
 class ReportEncoder:

@@ -40,7 +40,8 @@ _DEG = math.pi / 180.0
 _BLOCK = 1000                  #: IMU (and encoder) samples of noise drawn per generator call
 _BLOCK_SLOW = 128              #: magnetometer, barometer and GNSS samples per generator call
 _FIRST = 8                     #: the first block of each run is this much smaller (short runs stay cheap)
-_SENSORS = ("imu", "mag", "baro", "gnss", "encoders")   #: SeedSequence.spawn order
+#: SeedSequence.spawn order; a new stream is appended, so the others' draws stay the same
+_SENSORS = ("imu", "mag", "baro", "gnss", "encoders", "gnss_heading")
 
 
 # --------------------------------------------------------------------------- validation
@@ -198,6 +199,8 @@ class GnssSpec(_Spec):
     term of stationary 1-sigma ``pos_gm_*`` and correlation time ``pos_gm_tau_s``
     (``_h`` each horizontal axis, ``_v`` down); velocity error white ``vel_noise_*`` (m/s).
     ``eph_m``/``epv_m`` (the reported accuracies) are the preset's total 1-sigma.
+    ``heading`` 1: a dual-antenna (moving-base) receiver that also reports the heading of
+    its antenna baseline, mounted along the body x axis, with white ``heading_noise_deg``.
     """
 
     name: str = "rtk"
@@ -212,13 +215,15 @@ class GnssSpec(_Spec):
     vel_noise_v_mps: float = 0.03
     fix_type: int = 6
     satellites: int = 24
+    heading: int = 1
+    heading_noise_deg: float = 0.8
 
     _SECTION: ClassVar[str] = "gnss"
     _KINDS: ClassVar[dict[str, str]] = {
         "name": "str", "rate_hz": "pos", "latency_s": "nonneg",
         "pos_noise_h_m": "nonneg", "pos_noise_v_m": "nonneg", "pos_gm_h_m": "nonneg", "pos_gm_v_m": "nonneg",
         "pos_gm_tau_s": "pos", "vel_noise_h_mps": "nonneg", "vel_noise_v_mps": "nonneg",
-        "fix_type": "int 0:8", "satellites": "int 0:255"}
+        "fix_type": "int 0:8", "satellites": "int 0:255", "heading": "int 0:1", "heading_noise_deg": "nonneg"}
 
     @property
     def eph_m(self) -> float:
@@ -231,14 +236,16 @@ class GnssSpec(_Spec):
         return math.hypot(self.pos_noise_v_m, self.pos_gm_v_m)
 
 
-#: the receiver presets (docs/sensors.md): ``rtk`` (u-blox ZED-F9P class, RTK fixed) and
-#: ``standard`` (u-blox M9N class, single-point with a slowly correlated error)
+#: the receiver presets (docs/sensors.md): ``rtk`` (a u-blox ZED-F9P class moving-base pair, RTK
+#: fixed, with heading), ``rtk-single`` (one such receiver: no heading, the magnetometer's is
+#: flown) and ``standard`` (u-blox M9N class, single-point with a slowly correlated error)
 GNSS_PRESETS: dict[str, GnssSpec] = {
     "rtk": GnssSpec(),
+    "rtk-single": GnssSpec(name="rtk-single", heading=0),
     "standard": GnssSpec(name="standard", rate_hz=10.0, latency_s=0.12,
                          pos_noise_h_m=0.3, pos_noise_v_m=0.5, pos_gm_h_m=1.24, pos_gm_v_m=2.45,
                          pos_gm_tau_s=60.0, vel_noise_h_mps=0.05, vel_noise_v_mps=0.08,
-                         fix_type=3, satellites=16),
+                         fix_type=3, satellites=16, heading=0),
 }
 
 
@@ -337,6 +344,7 @@ class GpsFix:
     epv_m: float
     fix_type: int
     satellites: int
+    yaw_deg: float | None = None                   # heading of the antenna baseline (body x) from true north
 
 
 @dataclass(slots=True)
@@ -597,6 +605,8 @@ class SensorSuite:
         self._gm = tuple(self._rng["gnss"].standard_normal(3).tolist())
         self._gnss_rows: list = []
         self._gnss_i = 0
+        self._hdg_rows: list = []
+        self._hdg_i = 0
         self._gnss_due = t0
         period, lag = self._gnss_period, self._gnss_lag_usec
         self._history: deque = deque()
@@ -748,9 +758,22 @@ class SensorSuite:
             lat, lon, alt = geodetic(past[0] + e[0], past[1] + e[1], past[2] + e[2])
             g = self.spec.gnss
             gps = GpsFix(t_meas, lat, lon, alt, (past[3] + e[3], past[4] + e[4], past[5] + e[5]),
-                         g.eph_m, g.epv_m, g.fix_type, g.satellites)
+                         g.eph_m, g.epv_m, g.fix_type, g.satellites, self._heading(past) if g.heading else None)
         self._next_event = min(self._mag_due, self._baro_due, self._gnss_due, self._store_due)
         return mag, pressure, temperature, gps
+
+    def _heading(self, past: list) -> float:
+        """The baseline's heading (deg, [0, 360)) at the state a fix describes, with its noise."""
+        if self._hdg_i >= len(self._hdg_rows):
+            n = _BLOCK_SLOW if self._hdg_rows else max(1, _BLOCK_SLOW // _FIRST)
+            self._hdg_rows = (self._rng["gnss_heading"].standard_normal(n)
+                              * (self.spec.noise_scale * self.spec.gnss.heading_noise_deg)).tolist()
+            self._hdg_i = 0
+        n = self._hdg_rows[self._hdg_i]
+        self._hdg_i += 1
+        qw, qx, qy, qz = past[6], past[7], past[8], past[9]
+        yaw = math.degrees(math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz)))
+        return (yaw + n) % 360.0
 
     def _encoders(self, lengths: list, folds: list):
         """Encoder readings with their optional white noise (drawn in blocks)."""

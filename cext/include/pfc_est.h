@@ -31,6 +31,7 @@ extern "C" {
 #define PFC_SENS_MAG  2u
 #define PFC_SENS_BARO 4u
 #define PFC_SENS_GPS  8u
+#define PFC_SENS_GPS_YAW 16u   /* gps_yaw holds a heading (a dual-antenna receiver's), same time as the fix */
 
 typedef struct {
     float gyro[3];      /* rad/s, body FRD */
@@ -41,10 +42,11 @@ typedef struct {
     float gps_vel[3];   /* m/s NED (same time) */
     float gps_eph;      /* m, receiver-reported horizontal 1-sigma */
     float gps_epv;      /* m, receiver-reported vertical 1-sigma */
+    float gps_yaw;      /* rad, heading of the body x axis from true north (the antenna baseline), same time as gps_pos */
     uint32_t updated;   /* PFC_SENS_* bits */
 } pfc_sens_t;
 
-#define PFC_SENS_NFLOATS 18   /* float fields before `updated` */
+#define PFC_SENS_NFLOATS 19   /* float fields before `updated` */
 
 /* ------------------------------------------------------------------ output */
 /* status bits 0..15: MAVLink ESTIMATOR_STATUS_FLAGS (the message's uint16 field) */
@@ -65,6 +67,8 @@ typedef struct {
 #define PFC_EST_GPS_TIMEOUT    0x00200000u  /* cause of DIVERGED: GPS position rejected > gps_tout */
 #define PFC_EST_NUMERIC        0x00400000u  /* cause of DIVERGED: non-finite or out-of-bounds state/covariance */
 #define PFC_EST_CF_ACTIVE      0x00800000u  /* the complementary filter is running (type 1) */
+#define PFC_EST_GPS_YAW        0x01000000u  /* the heading comes from the GNSS (the magnetometer is not fused) */
+#define PFC_EST_GPS_YAW_REJECT 0x02000000u  /* the latest GNSS heading failed its gate */
 
 typedef struct {
     float pos[3];          /* m NED */
@@ -79,7 +83,7 @@ typedef struct {
     float test_ratio_vel;  /* innovation^2 / (gate^2 S), max over axes: > 1 rejected */
     float test_ratio_pos;  /* GPS horizontal position */
     float test_ratio_hgt;  /* max of the latest GPS-vertical and baro ratios */
-    float test_ratio_mag;  /* heading */
+    float test_ratio_mag;  /* heading (of the source in use: GNSS or magnetometer) */
     uint32_t status;       /* PFC_EST_* bits */
 } pfc_est_output_t;
 
@@ -114,9 +118,12 @@ typedef struct {
     float cf_pos_w;      /* rad/s, CF position/velocity loop bandwidth */
     float cf_baro_w;     /* rad/s, CF baro height loop bandwidth */
     float out_tau;       /* s, EKF output predictor: corrections reach the output over this (0: at once) */
+    float gps_yaw_use;   /* 1: fuse a GNSS heading when the receiver gives one (the mag is then not fused), 0: ignore it */
+    float gps_yaw_noise; /* rad, GNSS heading 1-sigma */
+    float gps_yaw_gate;  /* GNSS heading innovation gate, standard deviations */
 } pfc_est_params_t;
 
-#define PFC_EST_PARAMS_NFIELDS 38
+#define PFC_EST_PARAMS_NFIELDS 41
 
 /* ------------------------------------------------------------------- state */
 #define PFC_EST_NX        15   /* error states */
@@ -138,6 +145,7 @@ typedef struct {
 #define PFC_EST_JOB_MAG  3
 #define PFC_EST_JOB_BARO 4
 #define PFC_EST_JOB_GPS_POS 5   /* the GPS position half (the velocity half is JOB_GPS) */
+#define PFC_EST_JOB_GPS_YAW 6   /* a GNSS heading */
 
 typedef struct {
     uint32_t t_us;       /* low 32 bits of the time stamp */
@@ -170,6 +178,9 @@ typedef struct {
     int32_t gps_pending, mag_pending, baro_pending;
     float mag_y, mag_bh;                /* pending heading innovation (kept current by injections), field */
     float mag_h[2];                     /* its H on the tilt errors dtheta_N, dtheta_E (the inclination leak) */
+    float gyaw;                         /* the latest GNSS heading (rad), its innovation pending in mag_y */
+    int32_t gyaw_new;                   /* a GNSS heading arrived: innovation formed after this tick's propagation */
+    int32_t hdg_src;                    /* source of the pending heading innovation: 0 mag, 1 GNSS */
     float baro_y;                       /* pending baro innovation (kept current by injections) */
     float gps_yp[3], gps_rp[3], gps_tau; /* pending GPS position half: innovations, variances, delay */
     int32_t gps_pos_pending;            /* bit 0: N, E passed their gate; bit 1: D */
@@ -181,6 +192,7 @@ typedef struct {
     uint32_t t_last_us;
     int32_t have_time;
     float age_gps_pos, age_gps_vel, age_hgt, age_mag;  /* since the last accepted fusion */
+    float age_gyaw;      /* since the last accepted GNSS heading (the mag is fused only when this is stale) */
     float age_gpsz;      /* since the last accepted GPS height */
     float gps_rej_age;   /* s of continuous GPS position rejection */
     /* test ratios of the latest fusion of each kind (pos: horizontal; gpsz: GPS vertical) */
@@ -244,6 +256,17 @@ void pfc_est_quat_integrate(float q[4], const float dtheta[3]);
 void pfc_est_quat_rotate_earth(float q[4], const float dtheta[3]);
 /* heading error decl - heading(R m_b) (rad, wrapped); *bh = horizontal field of R m_b */
 float pfc_est_heading_error(const float R[9], const float m_b[3], const pfc_est_params_t *p, float *bh);
+/* GNSS heading error: the measured heading, carried forward over the GPS delay at the
+ * earth-frame yaw rate, minus the heading of the estimated body x axis (rad, wrapped);
+ * h[2] = its H on dtheta_N, dtheta_E (dtheta_D's is 1).  Returns 0 if the x axis is
+ * near vertical (no heading). */
+int pfc_est_gps_yaw_error(const pfc_est_state_t *s, const pfc_est_params_t *p, const float R[9], float *y, float h[2]);
+/* the GNSS heading is the one fused (active within aid_tout) */
+int pfc_est_gps_yaw_active(const pfc_est_state_t *s, const pfc_est_params_t *p);
+/* s since the last accepted heading of the source in use */
+float pfc_est_heading_age(const pfc_est_state_t *s, const pfc_est_params_t *p);
+/* turn the estimate about NED down by y (exact), heading variance var, its correlations zeroed */
+void pfc_est_heading_reset(pfc_est_state_t *s, float y, float var);
 /* align tilt from accel (and yaw from mag if mag != 0), initial covariance */
 void pfc_est_align(pfc_est_state_t *s, const pfc_est_params_t *p, const float accel[3], const float *mag);
 /* store the current p, v (every PFC_EST_HIST_DIV ticks) / read p, v back-propagated to t_us */
@@ -267,7 +290,9 @@ void pfc_est_ekf_inject(pfc_est_state_t *s, const pfc_est_params_t *p, const flo
 void pfc_est_ekf_fuse_gps(pfc_est_state_t *s, const pfc_est_params_t *p, uint32_t now_us);
 void pfc_est_ekf_fuse_gps_pos(pfc_est_state_t *s, const pfc_est_params_t *p);
 void pfc_est_ekf_mag_innov(pfc_est_state_t *s, const pfc_est_params_t *p);
-void pfc_est_ekf_fuse_mag(pfc_est_state_t *s, const pfc_est_params_t *p);
+/* fuse the pending heading innovation (magnetometer or GNSS, s->hdg_src) */
+void pfc_est_ekf_fuse_heading(pfc_est_state_t *s, const pfc_est_params_t *p);
+void pfc_est_ekf_gps_yaw_innov(pfc_est_state_t *s, const pfc_est_params_t *p);
 void pfc_est_ekf_baro_innov(pfc_est_state_t *s, const pfc_est_params_t *p);
 void pfc_est_ekf_fuse_baro(pfc_est_state_t *s, const pfc_est_params_t *p);
 /* clip the diagonal, check bounds; returns 1 if P is unusable */

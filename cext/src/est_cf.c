@@ -81,6 +81,33 @@ static void cf_mag(pfc_est_state_t *s, const pfc_est_params_t *p, const float R[
     s->age_mag = 0.0f;
 }
 
+/* GNSS heading: the same held heading error as the mag's; a first sample (or one after
+ * the GNSS heading was lost) that fails the gate resets the heading, as in the EKF. */
+static void cf_gps_yaw(pfc_est_state_t *s, const pfc_est_params_t *p, const float R[9])
+{
+    float y, h[2];
+    s->gyaw_new = 0;
+    if (!pfc_est_gps_yaw_error(s, p, R, &y, h)) return;
+    const int active = pfc_est_gps_yaw_active(s, p);
+    float sig = p->gps_yaw_noise, sy = 0.02f + 0.001f * pfc_est_heading_age(s, p);   /* the spread reported */
+    float tr = y * y / (gate2(p->gps_yaw_gate) * (sig * sig + sy * sy));
+    if (!(tr <= 1.0f)) {
+        if (active) {
+            s->tr_mag = tr;
+            s->sticky |= PFC_EST_GPS_YAW_REJECT;
+            s->cf_ehdg = 0.0f;
+            return;
+        }
+        pfc_est_heading_reset(s, y, sig * sig);
+        y = 0.0f;
+        tr = 0.0f;
+    }
+    s->tr_mag = tr;
+    s->sticky &= ~(PFC_EST_GPS_YAW_REJECT | PFC_EST_MAG_REJECT);
+    s->cf_ehdg = y;
+    s->age_gyaw = 0.0f;
+}
+
 static void cf_baro(pfc_est_state_t *s, const pfc_est_params_t *p)
 {
     s->baro_new = 0;
@@ -110,7 +137,7 @@ void pfc_est_cf_tick(pfc_est_state_t *s, const pfc_est_params_t *p, const float 
     if (s->age_gps_pos >= 0.3f) for (int i = 0; i < 3; ++i) s->cf_ep[i] = 0.0f;
     if (s->age_gps_vel >= 0.3f) for (int i = 0; i < 3; ++i) s->cf_ev[i] = 0.0f;
     if (s->baro_age >= 0.2f) s->cf_eb = 0.0f;
-    if (s->age_mag >= 0.2f) s->cf_ehdg = 0.0f;
+    if (pfc_est_heading_age(s, p) >= 0.2f) s->cf_ehdg = 0.0f;
 
     const float wp = p->cf_pos_w, wb = p->cf_baro_w;
     const float k1 = wp, kv = 2.0f * wp, k2 = 0.5f * wp * wp, kcv = 0.5f * wp * wp, k3 = 0.5f * wp * wp * wp;
@@ -170,6 +197,7 @@ void pfc_est_cf_tick(pfc_est_state_t *s, const pfc_est_params_t *p, const float 
 
     /* ---- new measurements against the state of their tick: held from the next tick on */
     if (s->gps_pending) { cf_gps(s, p, now_us); s->job = PFC_EST_JOB_GPS; }
+    if (s->gyaw_new) { cf_gps_yaw(s, p, R); s->job = PFC_EST_JOB_GPS_YAW; s->mag_new = 0; }
     if (s->mag_new) { cf_mag(s, p, R); s->job = PFC_EST_JOB_MAG; }
     if (s->baro_new) { cf_baro(s, p); s->job = PFC_EST_JOB_BARO; }
 }

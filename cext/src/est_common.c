@@ -41,6 +41,9 @@ void pfc_est_params_default(pfc_est_params_t *p)
     p->cf_att_p = 1.0f; p->cf_att_i = 0.2f; p->cf_hdg_p = 1.5f;   /* hover with a 0.5 dps bias (docs) */
     p->cf_pos_w = 1.5f; p->cf_baro_w = 0.1f;
     p->out_tau = 0.25f;          /* EKF3's EK3_TAU_OUTPUT default; EKF2 uses 0.25 s for velocity too */
+    p->gps_yaw_use = 1.0f;
+    p->gps_yaw_noise = 0.014f;   /* 0.8 deg: a moving-base RTK pair 0.5 m apart (docs/sensors.md) */
+    p->gps_yaw_gate = 5.0f;
 }
 
 /* g as the alignment divides by it: a nonsense parameter (<= 1 m/s^2) is not a near-zero divisor */
@@ -132,6 +135,51 @@ float pfc_est_heading_error(const float R[9], const float m_b[3], const pfc_est_
     return pfc_wrap_pi(decl - psi_m);
 }
 
+int pfc_est_gps_yaw_error(const pfc_est_state_t *s, const pfc_est_params_t *p, const float R[9], float *y, float h[2])
+{
+    /* the body x axis in NED is R's first column; its heading psi = atan2(x_E, x_N).  An
+     * earth-frame error rotation dtheta turns psi by dtheta_D - (x_D/h^2)(x_N dtheta_N + x_E dtheta_E). */
+    const float xn = R[0], xe = R[3], xd = R[6];
+    const float h2 = xn * xn + xe * xe;
+    if (!(h2 > 0.25f)) return 0;              /* x axis within 30 deg of vertical: no usable heading */
+    /* the sample describes the heading gps_delay ago: carry it forward at the earth-frame
+     * yaw rate (the delay buffer holds position and velocity only; over 80 ms the rate's
+     * change is second order) */
+    const float rd = R[6] * s->w_prev[0] + R[7] * s->w_prev[1] + R[8] * s->w_prev[2];
+    const float delay = pfc_est_clampf(p->gps_delay, 0.0f, PFC_EST_MAX_DELAY);
+    *y = pfc_wrap_pi(pfc_wrap_pi(s->gyaw + rd * delay) - pfc_atan2f(xe, xn));
+    const float k = -xd / h2;
+    h[0] = k * xn;
+    h[1] = k * xe;
+    return 1;
+}
+
+int pfc_est_gps_yaw_active(const pfc_est_state_t *s, const pfc_est_params_t *p)
+{
+    return p->gps_yaw_use >= 0.5f && s->age_gyaw < p->aid_tout;
+}
+
+float pfc_est_heading_age(const pfc_est_state_t *s, const pfc_est_params_t *p)
+{
+    return pfc_est_gps_yaw_active(s, p) ? s->age_gyaw : s->age_mag;
+}
+
+void pfc_est_heading_reset(pfc_est_state_t *s, float y, float var)
+{
+    float sy, cy, q[4];                     /* exact rotation about NED down: y may be large */
+    pfc_sincosf(0.5f * y, &sy, &cy);
+    for (int i = 0; i < 4; ++i) q[i] = s->q[i];
+    s->q[0] = cy * q[0] - sy * q[3];
+    s->q[1] = cy * q[1] - sy * q[2];
+    s->q[2] = cy * q[2] + sy * q[1];
+    s->q[3] = cy * q[3] + sy * q[0];
+    /* velocity and position are NED: a heading change leaves them; the heading forgets its
+     * correlations */
+    for (int j = 0; j < PFC_EST_NX; ++j) { s->P[2 * PFC_EST_NX + j] = 0.0f; s->P[j * PFC_EST_NX + 2] = 0.0f; }
+    s->P[2 * PFC_EST_NX + 2] = var;
+    s->yaw_aligned = 1;
+}
+
 /* ---------------------------------------------------------- reset / align */
 static void init_cov(pfc_est_state_t *s, const pfc_est_params_t *p, int yaw_known)
 {
@@ -159,6 +207,7 @@ void pfc_est_reset(pfc_est_state_t *s, const pfc_est_params_t *p)
     s->q[0] = 1.0f;
     s->good_q[0] = 1.0f;
     s->gps_rej_age = -1.0f;
+    s->age_gyaw = 1e6f;                      /* no GNSS heading yet: the magnetometer's is fused */
     s->type_run = (p->type >= 0.5f) ? 1 : 0;
     init_cov(s, p, 1);
 }
@@ -214,18 +263,7 @@ static void yaw_reset(pfc_est_state_t *s, const pfc_est_params_t *p, const float
     float R[9], bh;
     pfc_est_quat_to_dcm(s->q, R);
     float y = pfc_est_heading_error(R, mag, p, &bh);
-    float sy, cy, q[4];                     /* exact rotation about NED down: y may be large */
-    pfc_sincosf(0.5f * y, &sy, &cy);
-    for (int i = 0; i < 4; ++i) q[i] = s->q[i];
-    s->q[0] = cy * q[0] - sy * q[3];
-    s->q[1] = cy * q[1] - sy * q[2];
-    s->q[2] = cy * q[2] + sy * q[1];
-    s->q[3] = cy * q[3] + sy * q[0];
-    /* the velocity and the buffer were expressed with the wrong heading: the vehicle is
-     * assumed still (this happens at most once, just after the start) */
-    for (int j = 0; j < PFC_EST_NX; ++j) { s->P[2 * PFC_EST_NX + j] = 0.0f; s->P[j * PFC_EST_NX + 2] = 0.0f; }
-    s->P[2 * PFC_EST_NX + 2] = p->init_yaw * p->init_yaw;
-    s->yaw_aligned = 1;
+    pfc_est_heading_reset(s, y, p->init_yaw * p->init_yaw);
 }
 
 /* First GPS fix: position and velocity are reset to it, as PX4's EKF2 does, because the
@@ -415,7 +453,7 @@ static void outputs(pfc_est_state_t *s, const pfc_est_params_t *p, pfc_est_outpu
         float sp = p->gps_p_noise + 0.05f * s->age_gps_pos * s->age_gps_pos;
         float sz = 1.5f * p->gps_p_noise + 0.05f * s->age_hgt * s->age_hgt;
         float sv = p->gps_v_noise + 0.1f * s->age_gps_vel;
-        float sy = 0.02f + 0.001f * s->age_mag;
+        float sy = 0.02f + 0.001f * pfc_est_heading_age(s, p);
         for (int i = 0; i < 3; ++i) {
             out->var_pos[i] = (i < 2) ? sp * sp : sz * sz;
             out->var_vel[i] = sv * sv;
@@ -435,6 +473,7 @@ static void outputs(pfc_est_state_t *s, const pfc_est_params_t *p, pfc_est_outpu
 
     uint32_t st = s->latched | s->sticky | tick_flags;
     if (cf) st |= PFC_EST_CF_ACTIVE;
+    if (pfc_est_gps_yaw_active(s, p)) st |= PFC_EST_GPS_YAW;
     if (s->initialised) {
         const float a2 = PFC_EST_ATT_STD_OK * PFC_EST_ATT_STD_OK;
         const float v2 = PFC_EST_VEL_STD_OK * PFC_EST_VEL_STD_OK;
@@ -506,9 +545,17 @@ uint32_t pfc_est_step(pfc_est_state_t *s, const pfc_est_params_t *p, uint64_t ti
     }
 
     /* 3. measurements into their pending slots (one heavy job per tick, newest wins) */
-    if (mag_ok) {
+    if (mag_ok && !pfc_est_gps_yaw_active(s, p)) {   /* a GNSS heading in use replaces the mag's */
         for (int i = 0; i < 3; ++i) s->mag[i] = in->mag[i];
         s->mag_new = 1;
+    }
+    if ((upd & PFC_SENS_GPS_YAW) && p->gps_yaw_use >= 0.5f && s->initialised) {
+        if (pfc_est_finite(in->gps_yaw) && pfc_fabsf(in->gps_yaw) <= 2.0f * PFC_PI) {
+            s->gyaw = pfc_wrap_pi(in->gps_yaw);
+            s->gyaw_new = 1;
+        } else {
+            flags |= PFC_EST_BAD_INPUT;
+        }
     }
     if (upd & PFC_SENS_BARO) {
         if (pfc_est_finite(in->baro_alt) && pfc_fabsf(in->baro_alt) < 1e5f) {
@@ -545,7 +592,7 @@ uint32_t pfc_est_step(pfc_est_state_t *s, const pfc_est_params_t *p, uint64_t ti
         }
         s->t_last_us = now; s->have_time = 1;
         s->age_gps_pos += dt; s->age_gps_vel += dt; s->age_hgt += dt; s->age_mag += dt;
-        s->age_gpsz += dt;
+        s->age_gpsz += dt; s->age_gyaw += dt;
         s->baro_age += dt;
         if (s->gps_rej_age >= 0.0f) s->gps_rej_age += dt;
         out_decay(s, p, dt);
@@ -560,6 +607,7 @@ uint32_t pfc_est_step(pfc_est_state_t *s, const pfc_est_params_t *p, uint64_t ti
         if (s->age_hgt > 1e6f) s->age_hgt = 1e6f;
         if (s->age_mag > 1e6f) s->age_mag = 1e6f;
         if (s->age_gpsz > 1e6f) s->age_gpsz = 1e6f;
+        if (s->age_gyaw > 1e6f) s->age_gyaw = 1e6f;
     }
 
     /* 5. health: a non-finite state never reaches the output */

@@ -8,7 +8,8 @@
  * the transition matrix (no dense product).  Measurements are fused as sequential
  * scalar updates (no inversion) after a gate on the prior innovation variance;
  * the accumulated correction is injected into the nominal state once per
- * measurement.  One heavy job (covariance prediction, GPS, mag, baro) per tick.
+ * measurement.  One heavy job (covariance prediction, GPS, heading from the mag or
+ * the GNSS, baro) per tick.
  * docs/estimator.md has the equations, the operation counts and the reasons.
  */
 #include "pfc_est.h"
@@ -313,6 +314,41 @@ void pfc_est_ekf_mag_innov(pfc_est_state_t *s, const pfc_est_params_t *p)
     s->mag_h[0] = k * p->mag_n;
     s->mag_h[1] = k * p->mag_e;
     s->mag_pending = 1;
+    s->hdg_src = 0;
+}
+
+/* GNSS heading (a dual-antenna receiver's): y = heading_meas - heading(x axis), H as the
+ * mag's with the x axis's own inclination (pfc_est_gps_yaw_error).  When the GNSS heading
+ * is not yet in use (the first sample, or after it was lost for aid_tout) a sample that
+ * fails the gate resets the heading to it instead of being rejected: the mag-aligned
+ * heading may be off by more than the gate (hard iron), and rejecting every sample would
+ * keep it so.  This is what PX4's EKF2 does when it starts GNSS yaw fusion. */
+void pfc_est_ekf_gps_yaw_innov(pfc_est_state_t *s, const pfc_est_params_t *p)
+{
+    float R[9], y, h[2];
+    s->gyaw_new = 0;
+    pfc_est_quat_to_dcm(s->q, R);
+    if (!pfc_est_gps_yaw_error(s, p, R, &y, h)) return;
+    float r = maxf(p->gps_yaw_noise * p->gps_yaw_noise, 1e-10f);
+    if (!pfc_est_gps_yaw_active(s, p)) {
+        float *P = s->P;
+        float S = P[IX(2, 2)] + 2.0f * (h[0] * P[IX(0, 2)] + h[1] * P[IX(1, 2)])
+                  + h[0] * h[0] * P[IX(0, 0)] + 2.0f * h[0] * h[1] * P[IX(0, 1)] + h[1] * h[1] * P[IX(1, 1)] + r;
+        float tr = y * y / (gate2(p->gps_yaw_gate) * S);
+        if (!(tr <= 1.0f)) {
+            pfc_est_heading_reset(s, y, r);
+            s->tr_mag = 0.0f;
+            s->age_gyaw = 0.0f;
+            s->sticky &= ~(PFC_EST_GPS_YAW_REJECT | PFC_EST_MAG_REJECT);
+            s->mag_pending = 0;
+            return;
+        }
+    }
+    s->mag_y = y;
+    s->mag_h[0] = h[0];
+    s->mag_h[1] = h[1];
+    s->mag_pending = 1;
+    s->hdg_src = 1;
 }
 
 /* The update is a Schmidt ("consider") update restricted to the heading dtheta_z and the
@@ -324,29 +360,40 @@ void pfc_est_ekf_mag_innov(pfc_est_state_t *s, const pfc_est_params_t *p)
  * tilt in hover); a full gain there moved the tilt through them, 0.3 deg of roll from the
  * magnetometer's noise alone.  General gain K = u/S, w = PH^T, d = w - u:
  *   P -= (u w^T + d u^T) / S  (symmetric: u w^T + w u^T - u u^T),  dx = u y / S. */
-void pfc_est_ekf_fuse_mag(pfc_est_state_t *s, const pfc_est_params_t *p)
+void pfc_est_ekf_fuse_heading(pfc_est_state_t *s, const pfc_est_params_t *p)
 {
     float dx[NX], w[NX];
     float *P = s->P;
     s->mag_pending = 0;
     float y = s->mag_y;
-    float bh_e = pfc_sqrtf(p->mag_n * p->mag_n + p->mag_e * p->mag_e);
-    float bn = pfc_sqrtf(s->mag[0] * s->mag[0] + s->mag[1] * s->mag[1] + s->mag[2] * s->mag[2]);
-    if (bh_e < 1e-4f || s->mag_bh < 0.1f * bn) {    /* no usable horizontal field */
-        s->sticky |= PFC_EST_MAG_REJECT;
-        return;
+    const int gnss = s->hdg_src == 1;
+    const uint32_t reject = gnss ? PFC_EST_GPS_YAW_REJECT : PFC_EST_MAG_REJECT;
+    float r, gate;
+    if (gnss) {
+        r = p->gps_yaw_noise * p->gps_yaw_noise;
+        gate = p->gps_yaw_gate;
+    } else {
+        float bh_e = pfc_sqrtf(p->mag_n * p->mag_n + p->mag_e * p->mag_e);
+        float bn = pfc_sqrtf(s->mag[0] * s->mag[0] + s->mag[1] * s->mag[1] + s->mag[2] * s->mag[2]);
+        if (bh_e < 1e-4f || s->mag_bh < 0.1f * bn) {    /* no usable horizontal field */
+            s->sticky |= PFC_EST_MAG_REJECT;
+            return;
+        }
+        float sig = p->mag_noise / bh_e;
+        r = sig * sig;
+        gate = p->mag_gate;
     }
     const float h0 = s->mag_h[0], h1 = s->mag_h[1];
     for (int i = 0; i < NX; ++i) w[i] = h0 * P[IX(i, 0)] + h1 * P[IX(i, 1)] + P[IX(i, 2)];
-    float sig = p->mag_noise / bh_e;
-    float S = h0 * w[0] + h1 * w[1] + w[2] + maxf(sig * sig, 1e-10f);
-    float tr = y * y / (gate2(p->mag_gate) * S);
+    float S = h0 * w[0] + h1 * w[1] + w[2] + maxf(r, 1e-10f);
+    float tr = y * y / (gate2(gate) * S);
     s->tr_mag = tr;
     if (!(tr <= 1.0f) || !(S > 0.0f)) {
-        s->sticky |= PFC_EST_MAG_REJECT;
+        s->sticky |= reject;
         return;
     }
-    s->sticky &= ~PFC_EST_MAG_REJECT;
+    s->sticky &= ~reject;
+    if (gnss) s->sticky &= ~PFC_EST_MAG_REJECT;         /* the mag is no longer gated */
     const float Si = 1.0f / S;
     /* u: w on dtheta_z, the projection r (r . w_bg) on the gyro bias, r = R^T e_z (the
      * third row of R) */
@@ -378,7 +425,7 @@ void pfc_est_ekf_fuse_mag(pfc_est_state_t *s, const pfc_est_params_t *p)
     for (int a = 0; a < 4; ++a) dx[ia[a]] = u[a] * Si * y;
     pfc_est_ekf_mirror(P);
     pfc_est_ekf_inject(s, p, dx);
-    s->age_mag = 0.0f;
+    if (gnss) s->age_gyaw = 0.0f; else s->age_mag = 0.0f;
 }
 
 /* Baro: height = -p_z (H = -1 on dp_z), measurement baro - offset (est_common.c); the
@@ -454,7 +501,13 @@ void pfc_est_ekf_tick(pfc_est_state_t *s, const pfc_est_params_t *p, const float
                       const float accel[3], float dt, uint32_t now_us)
 {
     pfc_est_ekf_propagate(s, p, gyro, accel, dt);
-    if (s->mag_new) pfc_est_ekf_mag_innov(s, p);
+    /* one heading slot: a GNSS heading wins over a mag sample, and a pending GNSS one is not
+     * overwritten by the mag (which is not even stored while the GNSS heading is in use) */
+    if (s->gyaw_new) { pfc_est_ekf_gps_yaw_innov(s, p); s->mag_new = 0; }
+    else if (s->mag_new) {
+        if (s->mag_pending && s->hdg_src == 1) s->mag_new = 0;
+        else pfc_est_ekf_mag_innov(s, p);
+    }
     if (s->baro_new) pfc_est_ekf_baro_innov(s, p);
     int div = (int)(p->pred_div + 0.5f);
     if (div < 1) div = 1;
@@ -468,7 +521,10 @@ void pfc_est_ekf_tick(pfc_est_state_t *s, const pfc_est_params_t *p, const float
     if (!busy) {
         if (s->gps_pos_pending) { pfc_est_ekf_fuse_gps_pos(s, p); s->job = PFC_EST_JOB_GPS_POS; }
         else if (s->gps_pending) { pfc_est_ekf_fuse_gps(s, p, now_us); s->job = PFC_EST_JOB_GPS; }
-        else if (s->mag_pending) { pfc_est_ekf_fuse_mag(s, p); s->job = PFC_EST_JOB_MAG; }
+        else if (s->mag_pending) {
+            s->job = s->hdg_src == 1 ? PFC_EST_JOB_GPS_YAW : PFC_EST_JOB_MAG;
+            pfc_est_ekf_fuse_heading(s, p);
+        }
         else if (s->baro_pending) { pfc_est_ekf_fuse_baro(s, p); s->job = PFC_EST_JOB_BARO; }
     }
     if (s->job != PFC_EST_JOB_NONE) {

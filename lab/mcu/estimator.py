@@ -50,13 +50,14 @@ from .targets import Target, load_target
 
 #: the EKF's heavy jobs (PFC_EST_JOB_*, named as cext EST_JOBS) -> the function doing each
 JOB_FUNCTIONS = {"predict": "pfc_est_ekf_predict_cov", "gps_vel": "pfc_est_ekf_fuse_gps",
-                 "gps_pos": "pfc_est_ekf_fuse_gps_pos", "mag": "pfc_est_ekf_fuse_mag",
-                 "baro": "pfc_est_ekf_fuse_baro"}
+                 "gps_pos": "pfc_est_ekf_fuse_gps_pos", "mag": "pfc_est_ekf_fuse_heading",
+                 "gps_yaw": "pfc_est_ekf_fuse_heading", "baro": "pfc_est_ekf_fuse_baro"}
 CONDITION = "pfc_est_ekf_condition"
 EKF_TICK = "pfc_est_ekf_tick"
 _JOB_MACROS = {"NONE": "none", "PRED": "predict", "GPS": "gps_vel", "GPS_POS": "gps_pos", "MAG": "mag",
-               "BARO": "baro"}
-_ARRIVALS = ((vectors.SENS_MAG, "mag"), (vectors.SENS_BARO, "baro"), (vectors.SENS_GPS, "gps"))
+               "BARO": "baro", "GPS_YAW": "gps_yaw"}
+_ARRIVALS = ((vectors.SENS_MAG, "mag"), (vectors.SENS_BARO, "baro"), (vectors.SENS_GPS, "gps"),
+             (vectors.SENS_GPS_YAW, "gps_yaw"))
 #: profiled ticks per category (job, sensors arriving, buffer-push phase, GPS age; see _select):
 #: software float is slow to count
 PER_CATEGORY_HARD, PER_CATEGORY_SOFT = 6, 2

@@ -3,7 +3,7 @@ closed loop that records a realistic trace; sensor traces for the onboard estima
 
 Layout (cext/include/pfc.h): pos[3] vel[3] quat[4] omega[3] arm_len[4] fold[4]
 sp[4] (float32), mode, armed (int32) = 27 words.  The estimator's (runtime/shim_est.c):
-time_usec (2 words), pfc_sens_t (18 float32, updated) = 21 words in, 34 out.
+time_usec (2 words), pfc_sens_t (19 float32, updated) = 22 words in, 34 out.
 """
 from __future__ import annotations
 
@@ -181,31 +181,32 @@ def record_plant_loop(host: HostTick, n: int = 2000, seed: int = 0) -> list[byte
 
 # ---------------------------------------------------------------------------------------
 # The onboard estimator (cext/include/pfc_est.h) through runtime/shim_est.c: in = time_usec
-# (2 words, low first), the 18 floats of pfc_sens_t, the updated bits (21 words); out = the
+# (2 words, low first), the 19 floats of pfc_sens_t, the updated bits (22 words); out = the
 # 33 words of pfc_est_output_t and the job the tick ran (34 words).
-EST_N_IN = 21
+SENS_NFLOATS = 19
+EST_N_IN = SENS_NFLOATS + 3
 EST_N_OUT = 34
-SENS_IMU, SENS_MAG, SENS_BARO, SENS_GPS = 1, 2, 4, 8
-_SENS = struct.Struct("<II18fI")
+SENS_IMU, SENS_MAG, SENS_BARO, SENS_GPS, SENS_GPS_YAW = 1, 2, 4, 8, 16
+_SENS = struct.Struct(f"<II{SENS_NFLOATS}fI")
 MAG_NED = (0.216, 0.0, 0.424)       # pfc_est_params_default's earth field (gauss)
 G_EST = 9.80665                     # pfc_est_params_default's g
 
 
 def pack_sens(time_usec: int, gyro, accel, mag, baro_alt, gps_pos, gps_vel, gps_eph, gps_epv,
-              updated: int) -> bytes:
+              updated: int, gps_yaw: float = 0.0) -> bytes:
     """Raw words of one estimator input (values rounded to float32)."""
-    vals = np.float32([*gyro, *accel, *mag, baro_alt, *gps_pos, *gps_vel, gps_eph, gps_epv]).tolist()
+    vals = np.float32([*gyro, *accel, *mag, baro_alt, *gps_pos, *gps_vel, gps_eph, gps_epv, gps_yaw]).tolist()
     t = int(time_usec)
     return _SENS.pack(t & 0xFFFFFFFF, t >> 32, *vals, int(updated))
 
 
 def unpack_sens_trace(trace: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(time_usec uint64 (n,), sens float32 (n, 18), updated uint32 (n,)) of a packed trace,
+    """(time_usec uint64 (n,), sens float32 (n, SENS_NFLOATS), updated uint32 (n,)) of a packed trace,
     the arrays ``cext._kernels.Estimator.run`` takes."""
     raw = np.frombuffer(b"".join(trace), dtype="<u4").reshape(len(trace), EST_N_IN)
     tus = raw[:, 0].astype(np.uint64) | (raw[:, 1].astype(np.uint64) << np.uint64(32))
-    sens = np.ascontiguousarray(raw[:, 2:20]).view(np.float32)
-    return tus, np.ascontiguousarray(sens), np.ascontiguousarray(raw[:, 20])
+    sens = np.ascontiguousarray(raw[:, 2:2 + SENS_NFLOATS]).view(np.float32)
+    return tus, np.ascontiguousarray(sens), np.ascontiguousarray(raw[:, 2 + SENS_NFLOATS])
 
 
 def _quat_exp(a) -> np.ndarray:
@@ -229,7 +230,9 @@ def synthetic_sensor_trace(n: int = 3000, seed: int = 0, gps_gap: tuple[float, f
     noise), GPS every 100 (RTK-class noise, describing the state 80 ms earlier: the default
     EKF_GPS_DELAY), all four on the same tick every 100 ticks (the estimator's heaviest
     coincidence), and no GPS during ``gps_gap`` (s) so that the baro fallback fusion, the
-    held innovations' expiry and the re-acquisition run.  Its realism only matters for the
+    held innovations' expiry and the re-acquisition run.  The fixes after the gap carry a
+    dual-antenna heading (0.8 deg noise), so both heading sources and the switch between
+    them run.  Its realism only matters for the
     branches it covers (gates pass, fusions run); the comparison is bit for bit."""
     rng = np.random.Generator(np.random.PCG64(seed + 7))
     dt = 0.001
@@ -292,14 +295,17 @@ def synthetic_sensor_trace(n: int = 3000, seed: int = 0, gps_gap: tuple[float, f
     if gps_gap:
         gps &= ~((gps_gap[0] <= t) & (t < gps_gap[1]))
     upd[gps] |= SENS_GPS
+    yaw_from = gps_gap[1] if gps_gap else 0.5 * n * dt
+    upd[gps & (t >= yaw_from)] |= SENS_GPS_YAW
+    heading = np.arctan2(R[old, 1, 0], R[old, 0, 0]) + rng.normal(0.0, 0.014, n)
     sens = np.concatenate([gyro, accel, mag, baro[:, None], gps_pos, gps_vel,
-                           np.full((n, 1), 0.015), np.full((n, 1), 0.025)], axis=1).astype("<f4")
+                           np.full((n, 1), 0.015), np.full((n, 1), 0.025), heading[:, None]], axis=1).astype("<f4")
     tus = (t0_usec + 1000 * idx).astype(np.uint64)
     words = np.empty((n, EST_N_IN), dtype="<u4")
     words[:, 0] = (tus & np.uint64(0xFFFFFFFF)).astype(np.uint32)
     words[:, 1] = (tus >> np.uint64(32)).astype(np.uint32)
-    words[:, 2:20] = sens.view("<u4")
-    words[:, 20] = upd
+    words[:, 2:2 + SENS_NFLOATS] = sens.view("<u4")
+    words[:, 2 + SENS_NFLOATS] = upd
     return [row.tobytes() for row in words]
 
 
@@ -339,7 +345,7 @@ def record_sim_sensor_trace(host: HostTick, n: int = 2000, seed: int = 0) -> lis
         for mid, f in fields(r):
             sens.feed(mid, f)
         trace.append(pack_sens(r.time_usec, sens.gyro, sens.accel, sens.mag, sens.baro_alt, sens.gps_pos,
-                               sens.gps_vel, sens.gps_eph, sens.gps_epv, sens.updated))
+                               sens.gps_vel, sens.gps_eph, sens.gps_epv, sens.updated, sens.gps_yaw))
         sens.consumed()
         sp = (0.0, 0.0, -2.0, 0.0) if t < 0.3 else (0.4, -0.2, -2.8, 0.3)
         pos, vel, q, w, arms, folds = hilcodec.measurement_from_plant(

@@ -98,20 +98,25 @@ NOISE = dict(gyro_nd=4.9e-5, accel_nd=6.9e-4, gps_h=0.015, gps_v=0.025, gps_vel=
 
 
 def sensors(n, gps_delay=0.08, seed=0, noise=1.0, gyro_bias=(0, 0, 0), accel_bias=(0, 0, 0), t0_us=5_000_000,
-            gps_edit=None):
-    """A 1 kHz sensor trace of n ticks: (time_usec, sens (n, 18) float32, updated bits, truth).
+            gps_edit=None, gps_yaw_sd=None, mag_heading_offset=0.0):
+    """A 1 kHz sensor trace of n ticks: (time_usec, sens (n, SENS_NFLOATS) float32, updated bits, truth).
 
     IMU every tick, mag every 10 (from tick 0), baro every 20 (from tick 0), GPS every 100
     (from tick 50) describing the state gps_delay earlier.  gps_edit(gp, gv) may alter the
-    GPS columns in place (outliers)."""
+    GPS columns in place (outliers).  ``gps_yaw_sd`` (rad): the fixes carry a dual-antenna
+    heading of the body x axis with this white noise (same time as the fix).
+    ``mag_heading_offset`` (rad): the field the magnetometer sees is turned about down by
+    this, so the mag heading is off by exactly that at any attitude (a hard-iron-like bias)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 1e-3
     tr = truth(t)
     R = quat_to_dcm(tr["quat"])
     f_b = np.einsum("nji,nj->ni", R, tr["acc"] - np.array([0.0, 0.0, G]))
-    m_b = np.einsum("nji,j->ni", R, MAG_NED)
+    co, so = math.cos(mag_heading_offset), math.sin(mag_heading_offset)
+    mag_seen = np.array([co * MAG_NED[0] - so * MAG_NED[1], so * MAG_NED[0] + co * MAG_NED[1], MAG_NED[2]])
+    m_b = np.einsum("nji,j->ni", R, mag_seen)
     c = NOISE
-    s = np.zeros((n, 18))
+    s = np.zeros((n, k.SENS_NFLOATS))
     s[:, 0:3] = tr["omega"] + np.asarray(gyro_bias) + noise * rng.normal(0, c["gyro_nd"] * math.sqrt(1000), (n, 3))
     s[:, 3:6] = f_b + np.asarray(accel_bias) + noise * rng.normal(0, c["accel_nd"] * math.sqrt(1000), (n, 3))
     s[:, 6:9] = m_b + noise * rng.normal(0, c["mag_sd"], (n, 3))
@@ -133,6 +138,10 @@ def sensors(n, gps_delay=0.08, seed=0, noise=1.0, gyro_bias=(0, 0, 0), accel_bia
         gps_edit(gp, gv)
     s[:, 10:13], s[:, 13:16] = gp, gv
     s[:, 16], s[:, 17] = c["gps_h"], c["gps_v"]
+    if gps_yaw_sd is not None:
+        Rg = quat_to_dcm(tg["quat"])
+        s[:, 18] = np.arctan2(Rg[:, 1, 0], Rg[:, 0, 0]) + rng.normal(0, gps_yaw_sd, n)
+        upd[idx % 100 == 50] |= k.SENS_GPS_YAW
     return (t0_us + idx * 1000).astype(np.uint64), np.ascontiguousarray(s, dtype=np.float32), upd, tr
 
 
@@ -504,6 +513,98 @@ def test_complementary_filter_meets_its_looser_bounds():
     out, st, _, _ = run(est, sensors(30000, seed=5, gyro_bias=gb, accel_bias=ab))
     assert np.all(np.abs(out[-1000:, 13:16].mean(0) - gb) < 0.35 * np.abs(gb))
     assert abs(out[-1000:, 18].mean() - ab[2]) < 0.35 * ab[2]      # vertical: observable
+
+
+def _heading_error_deg(out, tr, start):
+    """The estimate's heading error about NED down (deg), per tick from ``start``."""
+    return np.degrees(att_error(tr["quat"][start:], out[start:, 6:10])[:, 2])
+
+
+#: the dual-antenna heading's white 1-sigma in these traces: the RTK pair's default (0.8 deg)
+GPS_YAW_SD = 0.014
+
+
+@pytest.mark.parametrize("est_type", [0, 1])
+def test_a_gnss_heading_removes_a_magnetometer_heading_bias(est_type):
+    """A mag whose heading is 3 deg off at every attitude (hard iron) leaves the filter more
+    than 1.5 deg off in heading: only the trace's horizontal accelerations observe a little
+    of it (through the GPS velocity).  With the receiver's heading fused (and the mag
+    then not), the heading error is centred on zero and small, through the trace's yaw
+    manoeuvres (up to 0.6 rad/s, which the delay compensation must carry)."""
+    off = math.radians(3.0)
+    n, start = 20000, 5000
+    bias_only = sensors(n, seed=3, mag_heading_offset=off)
+    both = sensors(n, seed=3, mag_heading_offset=off, gps_yaw_sd=GPS_YAW_SD)
+    est = Estimator()
+    est.set_param("type", est_type)
+    out, st, _, _ = run(est, bias_only)
+    e_mag = _heading_error_deg(out, bias_only[3], start)
+    assert not np.any(st & k.EST_GPS_YAW)
+    assert abs(np.mean(e_mag)) > 1.5, np.mean(e_mag)     # most of the mag bias (the motion observes a little)
+    est.reset()
+    out, st, _, jobs = run(est, both, jobs=True)
+    e = _heading_error_deg(out, both[3], start)
+    print(f"type {est_type}: heading error mag only {np.mean(e_mag):.2f} deg, with GNSS {np.mean(e):.3f} "
+          f"+- {np.std(e):.3f} deg")
+    assert abs(np.mean(e)) < 0.1 and np.sqrt(np.mean(e * e)) < (0.25 if est_type == 0 else 0.4)
+    assert np.all(st[start:] & k.EST_GPS_YAW)
+    assert not np.any(st[start:] & (k.EST_GPS_YAW_REJECT | k.EST_DIVERGED))
+    names = {v: kk for kk, v in k.EST_JOBS.items()}
+    if est_type == 0:                      # the mag is no longer fused once the GNSS heading is in use
+        assert np.count_nonzero(jobs[start:] == names["mag"]) == 0
+        assert np.count_nonzero(jobs[start:] == names["gps_yaw"]) == np.count_nonzero(both[2][start:] & k.SENS_GPS_YAW)
+
+
+@pytest.mark.parametrize("est_type", [0, 1])
+def test_a_gnss_heading_far_from_the_mags_resets_the_heading_at_once(est_type):
+    """A mag 40 deg off (far outside any gate): the first GNSS heading resets the heading to
+    it instead of being rejected (a gate alone would keep the filter on the wrong heading
+    for ever).  After the first fix (tick 50) the heading is within 2 deg."""
+    trace = sensors(3000, seed=4, mag_heading_offset=math.radians(40.0), gps_yaw_sd=GPS_YAW_SD)
+    est = Estimator()
+    est.set_param("type", est_type)
+    out, st, _, _ = run(est, trace)
+    e = _heading_error_deg(out, trace[3], 0)
+    assert abs(abs(e[40]) - 40.0) < 1.0                  # before the first fix: the mag's heading
+    assert np.max(np.abs(e[60:])) < 2.0, np.max(np.abs(e[60:]))
+    assert np.all(st[60:] & k.EST_GPS_YAW) and not np.any(st & k.EST_DIVERGED)
+
+
+def test_the_mag_takes_over_when_the_gnss_heading_stops():
+    """Headings for the first 8 s, then fixes without one: after EKF_AID_TOUT the GNSS_YAW bit
+    clears and the magnetometer is fused again (its mag jobs come back); with an unbiased mag
+    the heading stays right."""
+    n = 14000
+    trace = sensors(n, seed=6, gps_yaw_sd=GPS_YAW_SD)
+    upd = trace[2].copy()
+    upd[8000:] &= ~np.uint32(k.SENS_GPS_YAW)
+    trace = (trace[0], trace[1], upd, trace[3])
+    out, st, _, jobs = run(Estimator(), trace, jobs=True)
+    names = {v: kk for kk, v in k.EST_JOBS.items()}
+    last = max(i for i in range(n) if upd[i] & k.SENS_GPS_YAW)
+    assert np.all(st[2000:last] & k.EST_GPS_YAW)
+    assert not np.any(st[last + 1200:] & k.EST_GPS_YAW)      # aid_tout 1 s after the last accepted heading
+    assert np.count_nonzero(jobs[2000:last] == names["mag"]) == 0
+    assert np.count_nonzero(jobs[last + 1200:] == names["mag"]) > 100
+    assert np.max(np.abs(_heading_error_deg(out, trace[3], 2000))) < 1.5
+
+
+def test_a_non_finite_or_absurd_gnss_heading_is_refused():
+    """NaN, inf or 10 rad in gps_yaw with the heading bit: BAD_INPUT, and the estimate equals
+    a run where those fixes carried no heading."""
+    trace = sensors(4000, seed=7, gps_yaw_sd=GPS_YAW_SD)
+    bad = trace[1].copy()
+    ticks = [i for i in range(4000) if trace[2][i] & k.SENS_GPS_YAW]
+    for i, v in zip(ticks[5:8], (np.nan, np.inf, 10.0)):
+        bad[i, 18] = v
+    out_bad, st_bad, _, _ = run(Estimator(), (trace[0], bad, trace[2]))
+    upd = trace[2].copy()
+    for i in ticks[5:8]:
+        upd[i] &= ~np.uint32(k.SENS_GPS_YAW)
+    out_ref, _, _, _ = run(Estimator(), (trace[0], trace[1], upd))
+    for i in ticks[5:8]:
+        assert st_bad[i] & k.EST_BAD_INPUT
+    np.testing.assert_array_equal(out_bad, out_ref)
 
 
 def test_complementary_filter_rejects_the_outlier_too():

@@ -58,7 +58,8 @@ def test_param_vector_takes_the_rows_present_and_keeps_dt():
 def _sample(updated=1 | 2 | 4 | 8):
     return SimpleNamespace(gyro=np.array([0.01, -0.02, 0.005], F32), accel=np.array([0.1, 0.0, -G], F32),
                            mag=MAG.copy(), baro_alt=F32(0.05), gps_pos=np.array([0.01, 0.0, -0.02], F32),
-                           gps_vel=np.zeros(3, F32), gps_eph=F32(0.015), gps_epv=F32(0.025), updated=updated)
+                           gps_vel=np.zeros(3, F32), gps_eph=F32(0.015), gps_epv=F32(0.025), gps_yaw=F32(0.02),
+                           updated=updated)
 
 
 def test_the_three_input_forms_give_the_same_estimate():
@@ -67,7 +68,7 @@ def test_the_three_input_forms_give_the_same_estimate():
     for form in ("object", "views", "packed"):
         est = OnboardEstimator(P.preset())
         for i in range(300):
-            s = _sample(1 | (2 if i % 10 == 0 else 0) | (4 if i % 20 == 0 else 0) | (8 if i % 100 == 50 else 0))
+            s = _sample(1 | (2 if i % 10 == 0 else 0) | (4 if i % 20 == 0 else 0) | (8 | 16 if i % 100 == 50 else 0))
             if form == "object":
                 est.step(i * 1000, s)
             elif form == "views":
@@ -75,10 +76,11 @@ def test_the_three_input_forms_give_the_same_estimate():
                 v.gyro[:], v.accel[:], v.mag[:] = s.gyro, s.accel, s.mag
                 v.gps_pos[:], v.gps_vel[:] = s.gps_pos, s.gps_vel
                 v.baro_alt, v.gps_eph, v.gps_epv, v.updated = s.baro_alt, s.gps_eph, s.gps_epv, s.updated
+                v.gps_yaw = s.gps_yaw
                 est.step(i * 1000, v)
             else:
                 packed = np.concatenate([s.gyro, s.accel, s.mag, [s.baro_alt], s.gps_pos, s.gps_vel,
-                                         [s.gps_eph, s.gps_epv], [s.updated]]).astype(F32)
+                                         [s.gps_eph, s.gps_epv, s.gps_yaw], [s.updated]]).astype(F32)
                 est.step(i * 1000, packed)
         outs.append(np.concatenate([est.pos, est.vel, est.quat, est.omega, est.gyro_bias, est.accel_bias]))
     assert np.array_equal(outs[0], outs[1]) and np.array_equal(outs[0], outs[2])

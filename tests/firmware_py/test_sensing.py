@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from firmware_py.sensing import SENS_BARO, SENS_GPS, SENS_IMU, SENS_MAG, SensorInput
+from firmware_py.sensing import SENS_BARO, SENS_GPS, SENS_GPS_YAW, SENS_IMU, SENS_MAG, SensorInput
 from prunefc.dialect import mavlink
 from prunefc.geodesy import (
     EARTH_RADIUS_M,
@@ -40,6 +40,7 @@ class Fix:
     epv_m: float = 0.031
     fix_type: int = 6
     satellites: int = 24
+    yaw_deg: float | None = None
 
 
 @dataclass
@@ -105,6 +106,26 @@ def test_drivers_turn_the_wire_back_into_ned_within_its_quantisation():
     assert np.array_equal(sens.enc_folds, np.float32(r.enc_folds))
     sens.consumed()
     assert sens.updated == 0
+
+
+@pytest.mark.parametrize("yaw_deg,cdeg,rad", [(0.0, 36000, 0.0), (359.996, 36000, 0.0), (90.0, 9000, math.pi / 2),
+                                              (180.0, 18000, math.pi), (270.0, 27000, -math.pi / 2),
+                                              (12.346, 1235, math.radians(12.35)), (None, 0, None)])
+def test_a_dual_antenna_heading_crosses_as_hil_gps_yaw_in_centidegrees(yaw_deg, cdeg, rad):
+    """HIL_GPS.yaw: 0 means no heading, so north goes as 36000; the driver gives radians in
+    (-pi, pi] and the SENS_GPS_YAW bit only when a heading came."""
+    lat, lon, alt = geodetic(0.0, 0.0, 0.0)
+    r = Readings(0, gps=Fix(0, lat, lon, alt, (0.0, 0.0, 0.0), yaw_deg=yaw_deg))
+    sens = SensorInput()
+    got = _through_the_link(SensorEncoder(m), r)
+    for mid, f in got:
+        sens.feed(mid, f)
+    assert dict(got)[m.MAVLINK_MSG_ID_HIL_GPS][14] == cdeg
+    if rad is None:
+        assert sens.updated & (SENS_GPS | SENS_GPS_YAW) == SENS_GPS
+    else:
+        assert sens.updated & SENS_GPS_YAW
+        assert float(sens.gps_yaw) == pytest.approx(rad, abs=1e-6)
 
 
 def test_only_the_sensors_that_sampled_are_marked_updated():

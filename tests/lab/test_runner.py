@@ -150,11 +150,10 @@ FLOOR_SCENARIOS = ["position-step", "deform-single-extend", "deform-single-fold"
 #: floors on the estimated state that the default preset does not meet yet: (scenario, metric) -> the
 #: measured reason. Every other floor of the run must hold, and the listed one must still miss: a run
 #: that starts meeting it fails, so the entry goes when the gap closes.
-KNOWN_MISSES_ESTIMATED: dict[tuple[str, str], str] = {
-    ("deform-single-fold", "est_att_rmse_deg"):
-        "~1.5 deg: this seed's magnetometer hard-iron residual (-5.7 mG across the field) is a constant "
-        "heading bias, invisible in a hover, that the EKF has no state for (docs/estimator.md)",
-}
+#: (None at present: the one there was, deform-single-fold's est_att_rmse_deg at 1.5 deg from a
+#: magnetometer hard-iron bias, closed when the RTK preset became a dual-antenna pair whose heading
+#: replaces the magnetometer's, docs/estimator.md)
+KNOWN_MISSES_ESTIMATED: dict[tuple[str, str], str] = {}
 
 
 #: (state source, scenario) of every in-process floor run, for each kernel build

@@ -455,6 +455,52 @@ def test_gnss_presets_numbers():
     assert 0.1 <= std.latency_s <= 0.2 and std.fix_type == 3
 
 
+def _yaw_quat(yaw: float) -> list[float]:
+    return [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
+
+
+def test_dual_antenna_heading_is_the_baseline_heading_latency_earlier_with_its_noise():
+    """The rtk pair reports the heading of the body x axis at the fix's time: exact with K = 0
+    (north as 0, never 360), and with K = 1 white noise of heading_noise_deg (chi-square on
+    2,000 fixes).  One receiver (rtk-single) and the standard preset report no heading."""
+    def fixes(spec, n_ticks, yaw_of_t):
+        plant = FakePlant()
+        suite = SensorSuite(spec, seed=11)
+        plant.q = _yaw_quat(yaw_of_t(0.0))
+        suite.reset(plant)
+        out = []
+        for _ in range(n_ticks):
+            plant.q = _yaw_quat(yaw_of_t(plant.time_usec * 1e-6))
+            r = suite.sample(plant)
+            if r.gps is not None:
+                out.append(r.gps)
+            plant.tick()
+        return out
+
+    turning = lambda t: 0.7 * t - 0.2            # rad: through north and around
+    for fix in fixes(quiet(), 6000, turning):
+        truth = math.degrees(turning(max(fix.time_usec, 0) * 1e-6)) % 360.0
+        assert 0.0 <= fix.yaw_deg < 360.0
+        assert abs((fix.yaw_deg - truth + 180.0) % 360.0 - 180.0) < 1e-9
+    sd = GNSS_PRESETS["rtk"].heading_noise_deg
+    noisy = fixes(SensorSpec(), 200_000, lambda t: 0.5)
+    err = np.array([(f.yaw_deg - math.degrees(0.5) + 180.0) % 360.0 - 180.0 for f in noisy])
+    lo, hi = chi2_bounds(len(err))
+    assert lo < np.mean(err ** 2) / sd ** 2 < hi
+    for preset in ("rtk-single", "standard"):
+        assert all(f.yaw_deg is None for f in fixes(SensorSpec.from_mapping({"gnss": preset}), 500, turning))
+
+
+def test_the_heading_stream_leaves_every_other_reading_alone():
+    """rtk and rtk-single differ only in the heading: the same seed gives the same IMU, mag, baro,
+    encoder and GNSS position/velocity readings (the heading draws from its own stream)."""
+    a = _replay(SensorSpec(), 7)
+    b = _replay(SensorSpec.from_mapping({"gnss": "rtk-single"}), 7)
+    strip = lambda r: replace(r, gps=None if r.gps is None else replace(r.gps, yaw_deg=None))
+    assert [strip(x) for x in a] == b
+    assert any(x.gps is not None and x.gps.yaw_deg is not None for x in a)
+
+
 def test_standard_gnss_error_is_gauss_markov_with_its_sigma_and_correlation():
     # the standard preset's correlated part alone, sped up (1 kHz fixes, tau 0.02 s) to keep the test short:
     # the recursion only sees a = exp(-dt_fix / tau), here exp(-0.05) as for 10 Hz and tau = 2 s

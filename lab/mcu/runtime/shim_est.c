@@ -1,6 +1,6 @@
 /* Shim for the onboard state estimator (cext/include/pfc_est.h), the same ABI as
  * shim_float.c so the emulator and ctypes drive it alike.
- *   in  = time_usec (2 words, low first), the 18 floats of pfc_sens_t, updated (21 words)
+ *   in  = time_usec (2 words, low first), the 19 floats of pfc_sens_t, updated (22 words)
  *   out = the 33 words of pfc_est_output_t, then the heavy job the tick ran (34 words)
  * Every field is a 32-bit word, so the images are the same on the host and on Cortex-M.
  * shim_est_type(t) selects EST_TYPE (0 EKF, 1 CF) for the next shim_init, which resets
