@@ -15,7 +15,7 @@ setup: $(STAMP)
 $(STAMP): $(SOURCES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip setuptools wheel
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,interop]'
 	@touch $(STAMP)
 
 demo: $(STAMP)

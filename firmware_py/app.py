@@ -57,6 +57,7 @@ from . import vehicle as V
 from .clock import HilClock, MonotonicClock
 from .commands import SEV_ERROR, SEV_INFO, SEV_WARNING, GcsHandler
 from .links import MUTE_PLANT_S, GcsLink, HilLink, SigningTimestampStore
+from .notices import RepeatLimiter
 from .paramstore import ParamStore
 from .scheduler import Scheduler
 from .sensing import SensorInput
@@ -68,6 +69,7 @@ _m = mavlink()
 MSG_HIL_STATE_QUATERNION = _m.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 MSG_PRUNEFC_HIL_STATE = _m.MAVLINK_MSG_ID_PRUNEFC_HIL_STATE
 MSG_PRUNEFC_HIL_ENCODERS = _m.MAVLINK_MSG_ID_PRUNEFC_HIL_ENCODERS
+MSG_HIL_GPS = _m.MAVLINK_MSG_ID_HIL_GPS
 
 #: what the controller flies on: the onboard estimate from the sensors, or the plant's true state
 STATE_SOURCES = ("estimated", "truth")
@@ -181,6 +183,8 @@ class Firmware:
         self._measured_to = memoryview(self.status.measured).cast("B")
         self.telemetry = Telemetry(self.status, self.broadcast, self.airframe, self.scheduler, self.sysid, wall)
         self.handler = GcsHandler(self, wall)
+        #: identical warnings at most once per interval per link (and on stderr), repeats counted
+        self.repeats = RepeatLimiter(wall)
         self._tlog_writer = None
         tlog = None
         if config.tlog:
@@ -309,11 +313,29 @@ class Firmware:
         for link in self.gcs_links:
             link.send(msg)
 
-    def statustext(self, text: str, severity: int = SEV_INFO, link=None) -> None:
-        """STATUSTEXT to every GCS (chunked at 50 characters, MAVLink 2 ``id``/``chunk_seq``), and to stderr."""
-        self._log(text)
-        for msg in self._statustext_msgs(text, severity):
+    def broadcast_message(self, msg_id: int) -> None:
+        """Build message ``msg_id`` now and send it on every GCS link (nothing if it has no content yet)."""
+        for msg in self.request(msg_id) or []:
             self.broadcast(msg)
+
+    def statustext(self, text: str, severity: int = SEV_INFO, link=None) -> None:
+        """STATUSTEXT to every GCS (chunked at 50 characters, MAVLink 2 ``id``/``chunk_seq``), and to stderr.
+
+        A warning (or worse) that a channel carried less than ``notices.REPEAT_INTERVAL_S`` ago is
+        left out there and counted; the next one that goes out says how many were left out."""
+        if severity > SEV_WARNING:
+            self._log(text)
+            for msg in self._statustext_msgs(text, severity):
+                self.broadcast(msg)
+            return
+        shown = self.repeats.admit("stderr", text)
+        if shown is not None:
+            self._log(shown)
+        for lk in self.gcs_links:
+            shown = self.repeats.admit(lk.name, text)
+            if shown is not None:
+                for msg in self._statustext_msgs(shown, severity):
+                    lk.send(msg)
 
     def _statustext_msgs(self, text: str, severity: int) -> list:
         """The STATUSTEXT message(s) of ``text``: one, or chunks of 50 bytes sharing a non-zero ``id``."""
@@ -395,6 +417,13 @@ class Firmware:
         st.hil_disconnects = self.hil.disconnects
         if self._on_sensors:
             st.est_flags, st.est_ratios, st.est_accuracy = core.estimator.report()
+        veh = self.vehicle
+        st.plant_time_us = self.state.time_usec
+        st.home, st.home_set = veh.home, veh.home_set
+        st.gps_raw = self.state.sensors.gps_raw
+        st.gnss_used = self._on_sensors
+        st.fence_ok = veh.fence_healthy()
+        st.prearm_ok = veh.arm_ready() and st.plant_alive and not self._est_failed
 
     # --- tasks ---------------------------------------------------------------------------------------
     @staticmethod
@@ -462,6 +491,10 @@ class Firmware:
             for text in veh.events:
                 self.statustext(text, SEV_INFO)
             veh.events.clear()
+        if veh.home_changes != self._home_reported:
+            # a new home (the first state, an arm): every GCS hears it at once, as from a DO_SET_HOME
+            self._home_reported = veh.home_changes
+            self.broadcast_message(_m.MAVLINK_MSG_ID_HOME_POSITION)
 
     def _check_estimator(self, est) -> None:
         """A diverged estimate triggers the vehicle's failsafe, said once; a recovery is said too."""
@@ -477,6 +510,7 @@ class Firmware:
             self.statustext("estimator healthy again", SEV_INFO)
 
     _est_failed = False
+    _home_reported = 0
 
     def _telemetry_task(self, now_us: int) -> None:
         """Publish the whole status, then send the telemetry streams that are due (if any is)."""
@@ -511,6 +545,9 @@ class Firmware:
                 s.quat[:] = f[1:5]
                 s.omega[:] = f[5:8]
                 t_new = s.t_quat if s.t_quat == s.t_state else -1
+            elif msgid == MSG_HIL_GPS:
+                s.sensors.gps_raw = f     # flown on the truth, the receiver's fix is still reported (GPS_RAW_INT)
+                continue
             elif msgid == MSG_PRUNEFC_HIL_STATE:
                 s.t_state = f[0]
                 s.pos[:] = f[1:4]

@@ -4,7 +4,9 @@
 answers on that link: ``COMMAND_LONG``/``COMMAND_INT`` -> ``COMMAND_ACK`` with a
 ``MAV_RESULT`` (and a ``STATUSTEXT`` naming the reason of any refusal), the
 parameter protocol (every ``PARAM_SET`` answered by ``PARAM_VALUE``, the old
-value when refused), offboard setpoints, ``TIMESYNC``.  The vehicle-state
+value when refused), offboard setpoints, ``TIMESYNC``, and what ground stations
+probe on connect: ``PING``, MAVLink-FTP (a NAK at once, :mod:`firmware_py.ftp`),
+``MISSION_REQUEST_LIST`` (an empty mission), the version messages.  The vehicle-state
 decisions themselves are in :mod:`firmware_py.vehicle`; this module maps
 messages onto them and results onto replies (table in docs/mavlink.md).  It
 reaches the firmware only through :class:`FirmwarePort`.
@@ -15,8 +17,10 @@ import math
 from typing import Any, Protocol
 
 from prunefc.dialect import mavlink
+from prunefc.geodesy import geodetic, ned_from_geodetic
 from prunefc.wallclock import WallClock
 
+from . import ftp
 from . import vehicle as V
 from .paramstore import ParamStore
 
@@ -30,6 +34,23 @@ CMD_SET_CONTROLLER = _m.MAV_CMD_PRUNEFC_SET_CONTROLLER
 CMD_REQUEST_MESSAGE = _m.MAV_CMD_REQUEST_MESSAGE
 CMD_REQUEST_CAPS = _m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
 CMD_SET_INTERVAL = _m.MAV_CMD_SET_MESSAGE_INTERVAL
+CMD_REQUEST_PROTOCOL = _m.MAV_CMD_REQUEST_PROTOCOL_VERSION
+CMD_GET_HOME = _m.MAV_CMD_GET_HOME_POSITION
+CMD_SET_HOME = _m.MAV_CMD_DO_SET_HOME
+
+MSG_HOME_POSITION = _m.MAVLINK_MSG_ID_HOME_POSITION
+MSG_PROTOCOL_VERSION = _m.MAVLINK_MSG_ID_PROTOCOL_VERSION
+#: what QGroundControl and MAVSDK ask for to find component metadata files (no files here: UNSUPPORTED,
+#: so they move on at once); not in pymavlink's bundled common.xml, hence the numbers
+MSG_COMPONENT_INFORMATION = 395
+MSG_COMPONENT_METADATA = 397
+
+#: COMMAND_INT frames of DO_SET_HOME: altitude above mean sea level, or relative to the current home
+_FRAMES_AMSL = (_m.MAV_FRAME_GLOBAL, _m.MAV_FRAME_GLOBAL_INT)
+_FRAMES_RELATIVE = (_m.MAV_FRAME_GLOBAL_RELATIVE_ALT, _m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+#: a home farther than this from the local origin is refused: the flat-earth conversion (prunefc.geodesy)
+#: is good to centimetres within kilometres, not beyond
+HOME_MAX_OFFSET_M = 10_000.0
 
 #: type_mask bits of SET_POSITION_TARGET_LOCAL_NED (POSITION_TARGET_TYPEMASK)
 PT_IGNORE_X, PT_IGNORE_Y, PT_IGNORE_Z = 1, 2, 4
@@ -91,6 +112,10 @@ class FirmwarePort(Protocol):
         """Send ``msg`` on every GCS link."""
         ...
 
+    def broadcast_message(self, msg_id: int) -> None:
+        """Build message ``msg_id`` now and send it on every GCS link (nothing if it has no content yet)."""
+        ...
+
 
 def _f(v: Any) -> float:
     try:
@@ -120,6 +145,11 @@ class GcsHandler:
             "PRUNEFC_DEFORM_SETPOINT": self._deform_setpoint,
             "TIMESYNC": self._timesync,
             "HEARTBEAT": self._heartbeat,
+            "PING": self._ping,
+            "FILE_TRANSFER_PROTOCOL": self._file_transfer,
+            "MISSION_REQUEST_LIST": self._mission_request_list,
+            # REQUEST_DATA_STREAM (MAVProxy sends it on connect) is ignored on purpose: it has no answer in
+            # the protocol, and its rate groups would change every client's streams; SET_MESSAGE_INTERVAL does
         }
 
     def _for_us(self, msg) -> bool:
@@ -155,11 +185,12 @@ class GcsHandler:
         self._command(link, msg, p)
 
     def _command_int(self, link, msg) -> None:
-        # x, y are scaled integers in COMMAND_INT; none of our commands uses them, z is param7
-        p = [_f(msg.param1), _f(msg.param2), _f(msg.param3), _f(msg.param4), float(msg.x), float(msg.y), _f(msg.z)]
-        self._command(link, msg, p)
+        # x, y are latitude and longitude in degE7 in COMMAND_INT (DO_SET_HOME reads them so), z is param7
+        p = [_f(msg.param1), _f(msg.param2), _f(msg.param3), _f(msg.param4), float(msg.x) * 1e-7,
+             float(msg.y) * 1e-7, _f(msg.z)]
+        self._command(link, msg, p, frame=int(msg.frame))
 
-    def _command(self, link, msg, p: list[float]) -> None:
+    def _command(self, link, msg, p: list[float], frame: int | None = None) -> None:
         self.commands_handled += 1
         cmd = msg.command
         veh = self.fw.vehicle
@@ -179,12 +210,22 @@ class GcsHandler:
         elif cmd == CMD_DEFORM:
             out = veh.deform(p[0], p[1], p[2])
         elif cmd == CMD_SET_CONTROLLER:
-            out = self.fw.set_controller(p[0], p[1])
+            # kernels NaN: unchanged, as -1 (MAVSDK sends NaN for every parameter it does not set)
+            out = self.fw.set_controller(p[0], -1.0 if math.isnan(p[1]) else p[1])
         elif cmd == CMD_REQUEST_MESSAGE:
             out = self._request_message(link, p[0])
         elif cmd == CMD_REQUEST_CAPS:
-            out = self._request_message(link, float(_m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)) if p[0] == 1.0 else \
-                V.Outcome(V.ACCEPTED)
+            # param1 is "1: request autopilot version"; NaN (unset) asks the same
+            out = self._request_message(link, float(_m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)) \
+                if p[0] == 1.0 or math.isnan(p[0]) else V.Outcome(V.ACCEPTED)
+        elif cmd == CMD_REQUEST_PROTOCOL:
+            out = self._request_message(link, float(MSG_PROTOCOL_VERSION))
+        elif cmd == CMD_GET_HOME:
+            out = self._request_message(link, float(MSG_HOME_POSITION))
+        elif cmd == CMD_SET_HOME:
+            out = self._set_home(p, frame)
+            if out.ok:
+                self.fw.broadcast_message(MSG_HOME_POSITION)   # every GCS sees the new home at once
         elif cmd == CMD_SET_INTERVAL:
             if not math.isfinite(p[0]) or not math.isfinite(p[1]):
                 out = V.Outcome(V.DENIED, "set interval: non-finite parameter")
@@ -201,12 +242,40 @@ class GcsHandler:
     def _request_message(self, link, msg_id: float) -> V.Outcome:
         if not math.isfinite(msg_id) or msg_id != round(msg_id) or msg_id < 0:
             return V.Outcome(V.DENIED, f"request message: bad id {msg_id:g}")
+        if int(msg_id) in (MSG_COMPONENT_INFORMATION, MSG_COMPONENT_METADATA):
+            return V.Outcome(V.UNSUPPORTED, f"request message: {int(msg_id)} unsupported (no component metadata)")
         msgs = self.fw.request(int(msg_id))
         if msgs is None:
             return V.Outcome(V.DENIED, f"request message: {int(msg_id)} not available")
+        if not msgs:
+            # a message of this firmware that has no content yet (no plant state, no home, no fix)
+            return V.Outcome(V.TEMPORARILY_REJECTED, f"request message: {int(msg_id)} not known yet")
         for m in msgs:
             link.send(m)
         return V.Outcome(V.ACCEPTED)
+
+    def _set_home(self, p: list[float], frame: int | None) -> V.Outcome:
+        """MAV_CMD_DO_SET_HOME: param1 1 = here; else latitude, longitude (params 5, 6) and altitude (param 7)."""
+        veh = self.fw.vehicle
+        if p[0] == 1.0:
+            return veh.set_home(None)
+        if p[0] != 0.0:
+            return V.Outcome(V.DENIED, f"set home: param1 must be 1 (here) or 0 (the given point), got {p[0]:g}")
+        lat, lon, alt = p[4], p[5], p[6]
+        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)):
+            return V.Outcome(V.DENIED, "set home: latitude, longitude and altitude are required")
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return V.Outcome(V.DENIED, f"set home: {lat:g}, {lon:g} is no latitude, longitude")
+        if frame is not None and frame in _FRAMES_RELATIVE:
+            alt += geodetic(*veh.home)[2]
+        elif frame is not None and frame not in _FRAMES_AMSL:
+            return V.Outcome(V.DENIED, f"set home: frame {frame} unsupported (GLOBAL or GLOBAL_RELATIVE_ALT)")
+        north, east, down = ned_from_geodetic(lat, lon, alt)
+        # a longitude difference across the antimeridian, or a point half the earth away, is not "near"
+        if math.hypot(north, east) > HOME_MAX_OFFSET_M or abs(down) > HOME_MAX_OFFSET_M:
+            return V.Outcome(V.DENIED, f"set home: {math.hypot(north, east) / 1000:.0f} km from the local origin, "
+                                       f"beyond {HOME_MAX_OFFSET_M / 1000:g} km")
+        return veh.set_home((north, east, down))
 
     # --- parameters --------------------------------------------------------------------------------
     def param_value(self, name: str):
@@ -306,6 +375,25 @@ class GcsHandler:
         # a ground station's heartbeat (not another autopilot's): the GCS-lost failsafe watches these
         if msg.get_srcSystem() != self.fw.sysid and msg.type in (_m.MAV_TYPE_GCS, _m.MAV_TYPE_ONBOARD_CONTROLLER):
             self.fw.vehicle.gcs_heartbeat(self.fw.now_us())
+
+    # --- what clients probe on connect ------------------------------------------------------------
+    def _ping(self, link, msg) -> None:
+        # a request has target 0/0; anything else is an answer to somebody's ping
+        if msg.target_system != 0 or msg.target_component != 0:
+            return
+        link.send(_m.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _file_transfer(self, link, msg) -> None:
+        payload = ftp.reply(msg.payload)
+        if payload is not None:
+            link.send(_m.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                payload))
+
+    def _mission_request_list(self, link, msg) -> None:
+        # no mission storage yet: every list (mission, fence, rally) is empty, which is an answer a client
+        # accepts, where silence reads "mission request list failed"
+        link.send(_m.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                                   getattr(msg, "mission_type", 0)))
 
     # --- time --------------------------------------------------------------------------------------
     def _timesync(self, link, msg) -> None:

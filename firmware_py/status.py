@@ -100,6 +100,16 @@ class FirmwareStatus:
     est_flags: int = 0
     est_ratios: tuple[float, float, float, float] = _ZEROS4
     est_accuracy: tuple[float, float] = (0.0, 0.0)
+    # where the vehicle is on the earth, and what the clients' status bits say
+    plant_time_us: int = -1           # plant time of the latest complete state
+    home: tuple[float, float, float] = (0.0, 0.0, 0.0)   # NED, m, about the local origin (prunefc.geodesy)
+    home_set: bool = False
+    #: the latest HIL_GPS wire fields as received (time, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix_type,
+    #: satellites, id, yaw), or None before the first fix
+    gps_raw: tuple | None = None
+    gnss_used: bool = False           # the firmware flies on its sensors, GNSS included
+    fence_ok: bool = True             # the vehicle is inside its geofence
+    prearm_ok: bool = False           # an arm request would be accepted now (or it is armed)
 
     def __post_init__(self) -> None:
         views = measured_views(self.measured, writeable=False)

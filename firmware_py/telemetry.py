@@ -16,6 +16,7 @@ when such a message is built); this module sends, and decides nothing.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -26,6 +27,7 @@ from prunefc.airframe import Airframe
 from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
 from prunefc.conventions import FLAG_SATURATED, MODE_ATTITUDE
 from prunefc.dialect import mavlink
+from prunefc.geodesy import geodetic
 from prunefc.geometry import min_singular_value, wrench_map_for
 from prunefc.wallclock import WallClock
 
@@ -48,12 +50,28 @@ DEFAULT_INTERVALS_US: dict[str, int] = {
     "PRUNEFC_ESO_STATE": 50_000,
     "PRUNEFC_TIMING": 1_000_000,   # one message per task each interval
     "ESTIMATOR_STATUS": 100_000,
+    "GLOBAL_POSITION_INT": 100_000,
+    "GPS_RAW_INT": 200_000,
+    "HOME_POSITION": 2_000_000,    # also sent at once on every change of home, and on request
+    "GPS_GLOBAL_ORIGIN": 0,        # never changes: on request (0 = off until SET_MESSAGE_INTERVAL)
 }
 
 #: sensors bits of SYS_STATUS we report (MAV_SYS_STATUS_SENSOR)
 _SENSORS = (_m.MAV_SYS_STATUS_SENSOR_3D_GYRO | _m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
             | _m.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | _m.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
             | _m.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | _m.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+
+#: SYS_STATUS bits beyond the sensors: the geofence (always on: every setpoint and takeoff is checked against
+#: it), the pre-arm check, and the GNSS receiver when the firmware flies on its sensors
+_GEOFENCE = _m.MAV_SYS_STATUS_GEOFENCE
+_PREARM = _m.MAV_SYS_STATUS_PREARM_CHECK
+_GPS = _m.MAV_SYS_STATUS_SENSOR_GPS
+#: a GNSS fix older than this (plant time) makes the receiver unhealthy
+GPS_STALE_US = 1_000_000
+_FIX_3D = 3
+
+#: MAVLink versions this firmware speaks (PROTOCOL_VERSION, x100): MAVLink 2 only; it sends nothing else
+MAVLINK_VERSION = 200
 
 MAV_TYPE = _m.MAV_TYPE_QUADROTOR
 MAV_AUTOPILOT = _m.MAV_AUTOPILOT_GENERIC
@@ -152,9 +170,13 @@ class Telemetry:
             self._send(msg)
 
     def build(self, msg_id: int, now_us: int) -> list | None:
-        """One message on request (REQUEST_MESSAGE), from the status as last published; None if there is none such."""
+        """One message on request (REQUEST_MESSAGE), from the status as last published; None if there is none such.
+
+        An empty list: the message exists here but has no content yet (no plant state, no home, no fix)."""
         if msg_id == _m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [self.autopilot_version()]
+        if msg_id == _m.MAVLINK_MSG_ID_PROTOCOL_VERSION:
+            return [self.protocol_version()]
         st = self.streams.get(msg_id)
         if st is None:
             return None
@@ -183,15 +205,35 @@ class Telemetry:
         self._window_base = (st.rx_frames, st.rx_dropped)
         return st.rx_frames - good0, st.rx_dropped - bad0
 
+    def gps_healthy(self) -> bool:
+        """A 3D fix (or better) received less than :data:`GPS_STALE_US` of plant time ago, from a live plant."""
+        st = self.status
+        f = st.gps_raw
+        return (st.plant_alive and f is not None and f[11] >= _FIX_3D
+                and 0 <= st.plant_time_us - f[0] < GPS_STALE_US)
+
+    def sys_status_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS (present, enabled, health) as clients read them."""
+        st = self.status
+        present = _SENSORS | _GEOFENCE | _PREARM | (_GPS if st.gnss_used else 0)
+        health = _SENSORS if st.plant_alive else 0
+        if st.fence_ok:
+            health |= _GEOFENCE
+        if st.prearm_ok:
+            health |= _PREARM
+        if st.gnss_used and self.gps_healthy():
+            health |= _GPS
+        return present, present, health
+
     def _build_sys_status(self, now_us: int) -> list:
         st = self.status
-        health = _SENSORS if st.plant_alive else 0
+        present, enabled, health = self.sys_status_bits()
         good, bad = self._comm_window()
         drop = int(round(10000.0 * bad / (good + bad))) if good + bad else 0
         errors = min(0xFFFF, st.rx_dropped)
         timing = self._timing
         load = percent_to_sys_status_load(timing.summary(timing.task(self._load_task)).load_percent)
-        return [_m.MAVLink_sys_status_message(_SENSORS, _SENSORS, health, load, 0xFFFF, -1, -1, min(drop, 10000),
+        return [_m.MAVLink_sys_status_message(present, enabled, health, load, 0xFFFF, -1, -1, min(drop, 10000),
                                               errors, min(0xFFFF, st.deadline_misses),
                                               min(0xFFFF, st.overruns), min(0xFFFF, st.hil_disconnects),
                                               min(0xFFFF, st.signing_rejects))]
@@ -295,6 +337,46 @@ class Telemetry:
         return [_m.MAVLink_estimator_status_message(now_us, st.est_flags & 0xFFFF, vel, pos_h, pos_v, mag, 0.0, 0.0,
                                                     h_acc, v_acc)]
 
+    def _build_global_position_int(self, now_us: int) -> list:
+        st = self.status
+        if not st.state_valid:
+            return []
+        x, y, z = st.pos.tolist()
+        vx, vy, vz = st.vel.tolist()
+        if not math.isfinite(x + y + z + vx + vy + vz):
+            return []
+        lat, lon, alt = geodetic(x, y, z)
+        yaw = euler_from_quaternion(st.quat_list())[2]
+        hdg = int(round(math.degrees(yaw) * 100.0)) % 36000 if math.isfinite(yaw) else 0xFFFF
+        return [_m.MAVLink_global_position_int_message(
+            _ms(now_us), _deg_e7(lat), _deg_e7(lon), _clip_i32(alt * 1000.0), _clip_i32((st.home[2] - z) * 1000.0),
+            _clip_i16(vx * 100.0), _clip_i16(vy * 100.0), _clip_i16(vz * 100.0), hdg)]
+
+    def _build_gps_raw_int(self, now_us: int) -> list:
+        # the receiver's fix as the firmware got it (HIL_GPS wire fields): time, lat, lon, alt, eph, epv, vel,
+        # vn, ve, vd, cog, fix_type, satellites, id, yaw
+        f = self.status.gps_raw
+        if f is None:
+            return []
+        # the sim's eph/epv are 1-sigma accuracies in cm: also given as h_acc/v_acc in mm
+        return [_m.MAVLink_gps_raw_int_message(f[0], f[11], f[1], f[2], f[3], f[4], f[5], f[6], f[10], f[12],
+                                               0, min(f[4] * 10, 0xFFFFFFFF), min(f[5] * 10, 0xFFFFFFFF), 0, 0,
+                                               f[14])]
+
+    def _build_home_position(self, now_us: int) -> list:
+        st = self.status
+        if not st.home_set:
+            return []
+        x, y, z = st.home
+        lat, lon, alt = geodetic(x, y, z)
+        return [_m.MAVLink_home_position_message(_deg_e7(lat), _deg_e7(lon), _clip_i32(alt * 1000.0), x, y, z,
+                                                 [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, now_us)]
+
+    def _build_gps_global_origin(self, now_us: int) -> list:
+        # the local frame's origin: the geodetic point both sides of the HIL link measure NED from
+        lat, lon, alt = geodetic(0.0, 0.0, 0.0)
+        return [_m.MAVLink_gps_global_origin_message(_deg_e7(lat), _deg_e7(lon), _clip_i32(alt * 1000.0), now_us)]
+
     def _build_prunefc_timing(self, now_us: int) -> list:
         out = []
         for task_id, s in enumerate(self._timing.summaries()):
@@ -306,13 +388,60 @@ class Telemetry:
 
     # --- on request ----------------------------------------------------------------------------
     def autopilot_version(self):
-        """AUTOPILOT_VERSION: MAVLink 2, parameters as C-cast floats, offboard local-NED targets, commands as INT."""
-        caps = (_m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        """AUTOPILOT_VERSION: what is implemented, the package version, a uid stable for this airframe and sysid.
+
+        Declared: MAVLink 2; parameters as C-cast floats (an INT32 travels as the float of its value);
+        offboard local-NED position and attitude targets; COMMAND_INT.  Not declared: MISSION_INT and
+        the mission protocol, FTP (it is answered with a NAK), terrain, flight termination."""
+        major, minor, patch = _version_numbers(PACKAGE_VERSION)
+        sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF   # FIRMWARE_VERSION_TYPE_OFFICIAL
+        return _m.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, list(b"prunefc\0"), [0] * 8, [0] * 8,
+                                                    0, 0, vehicle_uid(self._airframe.name, self._sysid))
+
+    @staticmethod
+    def protocol_version():
+        """PROTOCOL_VERSION: MAVLink 2 (the definitions' and library's hashes are not known here: zeros)."""
+        return _m.MAVLink_protocol_version_message(MAVLINK_VERSION, MAVLINK_VERSION, MAVLINK_VERSION, [0] * 8, [0] * 8)
+
+
+#: AUTOPILOT_VERSION.capabilities: only what the firmware does (see Telemetry.autopilot_version)
+CAPABILITIES = (_m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | _m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
-        from prunefc import __version__
-        major, minor, patch = (int(x) for x in (__version__.split(".") + ["0", "0"])[:3])
-        sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF   # FIRMWARE_VERSION_TYPE_OFFICIAL
-        uid = self._sysid
-        return _m.MAVLink_autopilot_version_message(caps, sw, 0, 0, 0, list(b"prunefc\0"), [0] * 8, [0] * 8,
-                                                    0, 0, uid)
+
+
+def _package_version() -> str:
+    """The installed package's version (its metadata: ``prunefc.__version__`` is shadowed by the test tree's
+    ``tests/prunefc`` namespace when the tests run)."""
+    try:
+        from importlib.metadata import version
+        return version("prunefc")
+    except Exception:  # noqa: BLE001 - not installed: a source tree on sys.path
+        return "0.0.0"
+
+
+PACKAGE_VERSION = _package_version()
+
+
+def _version_numbers(text: str) -> tuple[int, int, int]:
+    """(major, minor, patch) of a version string; a non-numeric part reads 0."""
+    parts = [int(p) if p.isdigit() else 0 for p in text.split(".")[:3]]
+    return tuple(parts + [0] * (3 - len(parts)))[:3]
+
+
+def vehicle_uid(airframe: str, sysid: int) -> int:
+    """A 64-bit uid that is the same on every run of this airframe and system id (ground stations key on it)."""
+    digest = hashlib.sha256(f"prunefc/{airframe}/{int(sysid)}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") or 1
+
+
+def _deg_e7(deg: float) -> int:
+    return _clip_i32(deg * 1e7)
+
+
+def _clip_i32(v: float) -> int:
+    return max(-0x7FFFFFFF, min(0x7FFFFFFF, int(round(v))))
+
+
+def _clip_i16(v: float) -> int:
+    return max(-0x7FFF, min(0x7FFF, int(round(v))))

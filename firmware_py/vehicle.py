@@ -9,8 +9,13 @@ outcome into ``COMMAND_ACK`` results and ``STATUSTEXT`` (firmware_py.commands).
 Decisions (docs/mavlink.md, "Vehicle logic"):
 
 - *Home* is the position at the first plant state after boot and at every
-  accepted arm.  Heights are "above home" (``home_z - z``, NED).
-- *On the ground* means less than ``LND_HEIGHT`` above home and slower than
+  accepted arm on the ground; ``MAV_CMD_DO_SET_HOME`` moves it (until the next
+  such arm).  It is the geofence's centre and the reference of its height limit.
+- *The ground* is where the vehicle last armed on the ground (the first plant
+  state before that): heights of takeoff and landing are above it
+  (``ground_z - z``, NED), so a home moved elsewhere cannot make the land
+  detector think it is flying.
+- *On the ground* means less than ``LND_HEIGHT`` above the ground and slower than
   0.3 m/s; the firmware has no other ground sensor.
 - *Takeoff* sets one position target ``TKO height`` above the current point;
   the core's tracking differentiator shapes the climb.  Landed state becomes
@@ -120,6 +125,8 @@ class Vehicle:
         self._quat = [1.0, 0.0, 0.0, 0.0]
         self.home = (0.0, 0.0, 0.0)
         self.home_set = False
+        self.ground_z = 0.0          # NED z of the ground the vehicle last stood on (heights are above it)
+        self.home_changes = 0        # counts every change of home (first state, arm, DO_SET_HOME)
         # the accepted targets, reported in POSITION_TARGET_LOCAL_NED
         self.target_pos = (0.0, 0.0, 0.0)
         self.target_yaw = 0.0
@@ -151,8 +158,8 @@ class Vehicle:
 
     # --- state ----------------------------------------------------------------------------------
     def height(self) -> float:
-        """Height above home, metres."""
-        return self.home[2] - self.pos[2]
+        """Height above the ground the vehicle last stood on, metres."""
+        return self.ground_z - self.pos[2]
 
     def on_ground(self) -> bool:
         """Near home height and nearly still (the firmware's land detector)."""
@@ -176,8 +183,7 @@ class Vehicle:
         self.vel = (v[0], v[1], v[2])
         self._quat = q
         if not self.home_set:
-            self.home = self.pos
-            self.home_set = True
+            self._take_home(self.pos)
             self.target_pos = self.pos
             self.target_yaw = self.yaw
         self.have_state = True
@@ -291,7 +297,7 @@ class Vehicle:
 
     def _land_step(self, now_us: int) -> None:
         t = (now_us - self._land_t0) * 1e-6
-        floor = self.home[2] + _LAND_BELOW
+        floor = self.ground_z + _LAND_BELOW
         z = min(floor, self._land_z0 + self.values["LND_SPEED"] * t)
         x, y, _ = self.target_pos
         self.target_pos = (x, y, z)
@@ -322,7 +328,7 @@ class Vehicle:
         if in_air and not force:
             return Outcome(TEMPORARILY_REJECTED, "arm refused: not on the ground (moving or above home)")
         if not in_air:
-            self.home = self.pos
+            self._take_home(self.pos)
         self.target_pos = self.pos
         self.target_yaw = self.yaw
         self.core.set_position_target(*self.pos, self.yaw)
@@ -364,7 +370,7 @@ class Vehicle:
             return Outcome(DENIED, f"takeoff refused: {height:g} m outside [0.3, GF_ALT_MAX={self.values['GF_ALT_MAX']:g}]")
         yaw_t = self.yaw if math.isnan(yaw) else math.remainder(yaw, 2 * math.pi)
         x, y, _ = self.pos
-        z = self.home[2] - height
+        z = self.ground_z - height
         self._takeoff_height = height
         self.target_pos = (x, y, z)
         self.target_yaw = yaw_t
@@ -389,6 +395,42 @@ class Vehicle:
         self.landed_state = LANDED_LANDING
         self.core.set_position_target(x, y, z, self.yaw)
         return Outcome(ACCEPTED)
+
+    def _take_home(self, pos: tuple[float, float, float]) -> None:
+        """Home and the ground reference := ``pos`` (the vehicle stands there)."""
+        self.home = pos
+        self.ground_z = pos[2]
+        self.home_set = True
+        self.home_changes += 1
+
+    def set_home(self, pos: tuple[float, float, float] | None) -> Outcome:
+        """MAV_CMD_DO_SET_HOME: home := ``pos`` (local NED, m), or the current position when None.
+
+        The ground reference of takeoff and landing stays where it is: only the
+        point reported as home and the geofence move."""
+        if pos is None:
+            if not self.have_state or not self.state_finite:
+                return Outcome(TEMPORARILY_REJECTED, "set home refused: no finite position yet")
+            pos = self.pos
+        if not _finite(*pos):
+            return Outcome(DENIED, "set home refused: position not finite")
+        self.home = (float(pos[0]), float(pos[1]), float(pos[2]))
+        self.home_set = True
+        self.home_changes += 1
+        return Outcome(ACCEPTED)
+
+    def fence_healthy(self) -> bool:
+        """True unless the vehicle itself stands outside the geofence (a target outside is refused instead)."""
+        if not self.have_state or not self.state_finite:
+            return True
+        # radius and ceiling only: standing lower than home is the ground (or a home taken in the air), no breach
+        x, y, z = self.pos
+        return (math.hypot(x - self.home[0], y - self.home[1]) <= self.values["GF_RADIUS"]
+                and self.home[2] - z <= self.values["GF_ALT_MAX"])
+
+    def arm_ready(self) -> bool:
+        """The pre-arm check: True when an arm request would be accepted now (or the vehicle is armed)."""
+        return self.armed or (self.have_state and self.state_finite and self.on_ground())
 
     def position_setpoint(self, x: float, y: float, z: float, yaw: float, use: tuple[bool, bool, bool, bool]) -> Outcome:
         """An offboard position/yaw target; ``use`` says which of x, y, z, yaw the type_mask enables."""

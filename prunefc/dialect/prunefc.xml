@@ -7,6 +7,7 @@
      clashes with pymavlink's all.xml. -->
 <mavlink>
   <include>common.xml</include>
+  <include>upstream.xml</include>
   <version>1</version>
   <dialect>0</dialect>
   <enums>

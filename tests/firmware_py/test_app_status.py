@@ -19,7 +19,7 @@ from support.fakes import m
 from firmware_py import vehicle as V
 from firmware_py.scheduler import Scheduler
 from firmware_py.status import FirmwareStatus
-from firmware_py.telemetry import Telemetry
+from firmware_py.telemetry import Telemetry, vehicle_uid
 from prunefc import conventions
 from prunefc.airframe import load_airframe
 from prunefc.wallclock import ManualClock
@@ -97,7 +97,7 @@ def test_telemetry_sends_from_a_status_alone():
     st.rx_frames = 40
     (ss,) = tel.build(m.MAVLINK_MSG_ID_SYS_STATUS, 0)
     assert ss.drop_rate_comm == 0 and ss.errors_comm == 10                # rate per window, count since boot
-    assert tel.autopilot_version().uid == 7
+    assert tel.autopilot_version().uid == vehicle_uid(tel._airframe.name, 7) != 7   # stable, not the sysid
 
 
 def test_the_vehicle_modes_are_the_shared_conventions():

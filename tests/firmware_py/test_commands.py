@@ -84,7 +84,8 @@ def _command_cases() -> list[Case]:
     out.append(Case("deform.neither", "ground", "cmd", (dfm, 1, NAN, NAN), DEN, ("neither",)))
     ctl = m.MAV_CMD_PRUNEFC_SET_CONTROLLER
     field_cases("controller", ctl, "ground", (0, -1), 0, (*BAD_FLOATS, 3.0, 0.5, -1.0), DEN, ("is not 0",))
-    field_cases("controller", ctl, "ground", (0, -1), 1, (*BAD_FLOATS, 2.0, 0.5), DEN, ("kernels",))
+    # kernels NaN means "unchanged" (as -1): test_nan_means_unchanged_where_the_definitions_say_so
+    field_cases("controller", ctl, "ground", (0, -1), 1, (INF, -INF, 2.0, 0.5), DEN, ("kernels",))
     req = m.MAV_CMD_REQUEST_MESSAGE
     field_cases("request", req, "ground", (30,), 0, (*BAD_FLOATS, -1.0, 1.5), DEN, ("request message", "bad id"))
     field_cases("request", req, "ground", (30,), 0, (99999.0, 1e30), DEN, ("not available",))
@@ -96,6 +97,12 @@ def _command_cases() -> list[Case]:
     field_cases("interval", itv, "ground", base_itv, 1, BAD_FLOATS, DEN, ("non-finite",))
     field_cases("interval", itv, "ground", base_itv, 1, (5000.0, 61e6, -5.0, 1e30), DEN, ("outside",))
     out.append(Case("unknown-command", "ground", "cmd", (31999,), UNS, ("31999", "unsupported")))
+    home = m.MAV_CMD_DO_SET_HOME
+    # param1 decides how the rest is read (1 here, 0 the given point), so it is required; the point's own rows
+    # (NaN latitude, a point 100 km away...) are COMMAND_LONG-only: tests/firmware_py/test_home.py
+    field_cases("set_home", home, "ground", (1,), 0, (*BAD_FLOATS, 2.0, 0.5), DEN, ("set home", "param1"))
+    for mid in (395, 397):   # COMPONENT_INFORMATION, COMPONENT_METADATA: no metadata files here
+        out.append(Case(f"request.component-metadata-{mid}", "ground", "cmd", (req, mid), UNS, (str(mid), "unsupported")))
     # wrong state
     out += [
         Case("arm.no-plant-state", "no_state", "cmd", (arm, 1), TMP, ("arm refused", "no state")),
@@ -104,6 +111,10 @@ def _command_cases() -> list[Case]:
         Case("takeoff.airborne", "airborne", "cmd", (tko, *base_tko), TMP, ("already flying",)),
         Case("takeoff.airborne-nan", "airborne", "cmd", (tko, 0, 0, 0, NAN, 0, 0, NAN), TMP, ("already flying",)),
         Case("land.disarmed", "ground", "cmd", (m.MAV_CMD_NAV_LAND,), TMP, ("land refused", "disarmed")),
+        Case("set_home.here.no-plant-state", "no_state", "cmd", (home, 1), TMP, ("set home refused", "no finite")),
+        Case("get_home.no-plant-state", "no_state", "cmd", (m.MAV_CMD_GET_HOME_POSITION,), TMP, ("not known yet",)),
+        Case("request.attitude.no-plant-state", "no_state", "cmd", (req, m.MAVLINK_MSG_ID_ATTITUDE), TMP,
+             ("not known yet",)),
         Case("disarm.airborne", "airborne", "cmd", (arm, 0), DEN, ("disarm refused in flight", "21196")),
         Case("disarm.airborne-p2=nan", "airborne", "cmd", (arm, 0, NAN), DEN, ("disarm refused in flight",)),
         Case("disarm.airborne-p2=inf", "airborne", "cmd", (arm, 0, INF), DEN, ("disarm refused in flight",)),
@@ -297,8 +308,10 @@ def test_bad_setpoint_or_parameter_is_refused_with_its_reason_and_changes_nothin
 
 def test_the_catalogue_covers_every_input_the_firmware_acts_on(benches):
     """Each message type the handler acts on, and each command it implements, has bad-input rows."""
+    # no state, no fields to abuse; the FTP server's junk payloads are tests/firmware_py/test_connect.py's
     acted_on = set(benches("ground").fw.handler._handlers) - {"HEARTBEAT", "TIMESYNC", "PARAM_REQUEST_LIST",
-                                                               "PARAM_REQUEST_READ"}   # no state, no fields to abuse
+                                                               "PARAM_REQUEST_READ", "PING", "MISSION_REQUEST_LIST",
+                                                               "FILE_TRANSFER_PROTOCOL"}
     covered = {"COMMAND_LONG", "COMMAND_INT"} | {{"pos": "SET_POSITION_TARGET_LOCAL_NED",
                                                   "att": "SET_ATTITUDE_TARGET", "deform": "PRUNEFC_DEFORM_SETPOINT",
                                                   "param": "PARAM_SET"}[c.kind] for c in SETPOINT_CASES}

@@ -42,6 +42,7 @@ class Bench:
                                           # the bench feeds exact plant states (the truth frames)
                                           state_source=cfg.pop("state_source", "truth"), **cfg), wall=self.wall)
         self.fw.handler.notice_interval_s = 0.0          # every refusal of a stream says why (no rate limit)
+        self.fw.repeats.interval_s = 0.0                 # and every repeated warning goes out (tests of the limit set it)
         self.sent: list = []          # what the API link (the one the bench talks on) sent
         self.sent_gcs: list = []      # what the other GCS link sent (broadcasts appear on both)
         if capture:
