@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 
 from prunefc import hilcodec
 from prunefc.airframe import Airframe, load_airframe
+from prunefc.conventions import TABLE_COPTER, TABLE_PX4
 from prunefc.dialect import mavlink
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
 from prunefc.wallclock import SYSTEM, WallClock
@@ -194,6 +195,10 @@ class Firmware:
             GcsLink("gcs", config.gcs_port, config.gcs_remote, self.sysid, self.compid, config.bind_host, tlog, wall),
             GcsLink("api", config.api_port, config.api_remote, self.sysid, self.compid, config.bind_host, tlog, wall),
         ]
+        # no one HEARTBEAT names the mode in both MAVProxy and MAVSDK (docs/ground-stations.md): the GCS link,
+        # where MAVProxy and QGroundControl listen, speaks ArduCopter's mode numbers; the API link PX4's
+        self.gcs_links[0].mode_table = TABLE_COPTER
+        self.gcs_links[1].mode_table = TABLE_PX4
         self.signing_timestamps: SigningTimestampStore | None = None
         if config.signing_key is not None:
             ts_path = config.signing_ts_file or (config.param_file + ".sigts" if config.param_file else None)
@@ -309,9 +314,13 @@ class Firmware:
 
     # --- outputs -------------------------------------------------------------------------------------
     def broadcast(self, msg) -> None:
-        """Send ``msg`` on every GCS link."""
+        """Send ``msg`` on every GCS link (as each link speaks it: :meth:`for_link`)."""
         for link in self.gcs_links:
-            link.send(msg)
+            link.send(self.for_link(link, msg))
+
+    def for_link(self, link: GcsLink, msg):
+        """``msg`` as ``link`` speaks it: a HEARTBEAT's mode in the link's custom-mode convention."""
+        return self.telemetry.for_table(msg, link.mode_table)
 
     def broadcast_message(self, msg_id: int) -> None:
         """Build message ``msg_id`` now and send it on every GCS link (nothing if it has no content yet)."""

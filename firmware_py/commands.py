@@ -4,7 +4,9 @@
 answers on that link: ``COMMAND_LONG``/``COMMAND_INT`` -> ``COMMAND_ACK`` with a
 ``MAV_RESULT`` (and a ``STATUSTEXT`` naming the reason of any refusal), the
 parameter protocol (every ``PARAM_SET`` answered by ``PARAM_VALUE``, the old
-value when refused), offboard setpoints, ``TIMESYNC``, and what ground stations
+value when refused), mode changes (``MAV_CMD_DO_SET_MODE``, the ``SET_MODE``
+message, in the link's custom-mode convention: :mod:`firmware_py.modes`),
+offboard setpoints in the local, body and global frames, ``TIMESYNC``, and what ground stations
 probe on connect: ``PING``, MAVLink-FTP (a NAK at once, :mod:`firmware_py.ftp`),
 ``MISSION_REQUEST_LIST`` (an empty mission), the version messages.  The vehicle-state
 decisions themselves are in :mod:`firmware_py.vehicle`; this module maps
@@ -16,11 +18,13 @@ from __future__ import annotations
 import math
 from typing import Any, Protocol
 
+from prunefc.conventions import TABLE_PX4
 from prunefc.dialect import mavlink
 from prunefc.geodesy import geodetic, ned_from_geodetic
 from prunefc.wallclock import WallClock
 
 from . import ftp
+from . import modes as M
 from . import vehicle as V
 from .paramstore import ParamStore
 
@@ -37,6 +41,14 @@ CMD_SET_INTERVAL = _m.MAV_CMD_SET_MESSAGE_INTERVAL
 CMD_REQUEST_PROTOCOL = _m.MAV_CMD_REQUEST_PROTOCOL_VERSION
 CMD_GET_HOME = _m.MAV_CMD_GET_HOME_POSITION
 CMD_SET_HOME = _m.MAV_CMD_DO_SET_HOME
+CMD_SET_MODE = _m.MAV_CMD_DO_SET_MODE
+CMD_RTL = _m.MAV_CMD_NAV_RETURN_TO_LAUNCH
+CMD_REPOSITION = _m.MAV_CMD_DO_REPOSITION
+CMD_LAND_START = _m.MAV_CMD_DO_LAND_START
+#: the SET_MODE message is acknowledged as ArduPilot does: a COMMAND_ACK whose command is its message id
+MSG_SET_MODE = _m.MAVLINK_MSG_ID_SET_MODE
+#: DO_REPOSITION param2 bit: switch to the guided mode (OFFBOARD here) to fly there
+REPOSITION_CHANGE_MODE = 1
 
 MSG_HOME_POSITION = _m.MAVLINK_MSG_ID_HOME_POSITION
 MSG_PROTOCOL_VERSION = _m.MAVLINK_MSG_ID_PROTOCOL_VERSION
@@ -52,9 +64,18 @@ _FRAMES_RELATIVE = (_m.MAV_FRAME_GLOBAL_RELATIVE_ALT, _m.MAV_FRAME_GLOBAL_RELATI
 #: is good to centimetres within kilometres, not beyond
 HOME_MAX_OFFSET_M = 10_000.0
 
-#: type_mask bits of SET_POSITION_TARGET_LOCAL_NED (POSITION_TARGET_TYPEMASK)
+#: type_mask bits of SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (POSITION_TARGET_TYPEMASK)
 PT_IGNORE_X, PT_IGNORE_Y, PT_IGNORE_Z = 1, 2, 4
+PT_IGNORE_VX, PT_IGNORE_VY, PT_IGNORE_VZ = 8, 16, 32
 PT_IGNORE_YAW = 1024
+PT_IGNORE_YAW_RATE = 2048
+#: local frames of SET_POSITION_TARGET_LOCAL_NED: positions in BODY_* and LOCAL_OFFSET_NED are offsets from
+#: the vehicle's position (BODY_*: x forward, y right, rotated by the heading), velocities in BODY_* are
+#: rotated by the heading too
+FRAME_LOCAL_NED = _m.MAV_FRAME_LOCAL_NED
+FRAME_LOCAL_OFFSET_NED = _m.MAV_FRAME_LOCAL_OFFSET_NED
+FRAMES_BODY = (_m.MAV_FRAME_BODY_NED, _m.MAV_FRAME_BODY_OFFSET_NED, _m.MAV_FRAME_BODY_FRD)
+FRAMES_LOCAL = (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, *FRAMES_BODY)
 #: type_mask bits of SET_ATTITUDE_TARGET (ATTITUDE_TARGET_TYPEMASK)
 AT_IGNORE_THRUST = 64
 AT_IGNORE_ATTITUDE = 128
@@ -116,6 +137,10 @@ class FirmwarePort(Protocol):
         """Build message ``msg_id`` now and send it on every GCS link (nothing if it has no content yet)."""
         ...
 
+    def for_link(self, link: Any, msg: Any) -> Any:
+        """``msg`` as ``link`` speaks it (a HEARTBEAT carries the mode in the link's custom-mode convention)."""
+        ...
+
 
 def _f(v: Any) -> float:
     try:
@@ -141,7 +166,9 @@ class GcsHandler:
             "PARAM_REQUEST_READ": self._param_request_read,
             "PARAM_SET": self._param_set,
             "SET_POSITION_TARGET_LOCAL_NED": self._set_position_target,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._set_position_target_global,
             "SET_ATTITUDE_TARGET": self._set_attitude_target,
+            "SET_MODE": self._set_mode_message,
             "PRUNEFC_DEFORM_SETPOINT": self._deform_setpoint,
             "TIMESYNC": self._timesync,
             "HEARTBEAT": self._heartbeat,
@@ -205,8 +232,16 @@ class GcsHandler:
             return
         if cmd == CMD_TAKEOFF:
             out = veh.takeoff(p[6], p[3])
-        elif cmd == CMD_LAND:
+        elif cmd in (CMD_LAND, CMD_LAND_START):
+            # DO_LAND_START (MAVProxy's `land`) jumps to a mission's landing; with no missions: land here
             out = veh.land(self.fw.now_us())
+        elif cmd == CMD_RTL:
+            out = veh.return_to_launch(self.fw.now_us())
+        elif cmd == CMD_SET_MODE:
+            mode, why = M.decode_do_set_mode(getattr(link, "mode_table", TABLE_PX4), p[0], p[1], p[2])
+            out = V.Outcome(V.DENIED, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
+        elif cmd == CMD_REPOSITION:
+            out = self._reposition(p, frame)
         elif cmd == CMD_DEFORM:
             out = veh.deform(p[0], p[1], p[2])
         elif cmd == CMD_SET_CONTROLLER:
@@ -251,8 +286,47 @@ class GcsHandler:
             # a message of this firmware that has no content yet (no plant state, no home, no fix)
             return V.Outcome(V.TEMPORARILY_REJECTED, f"request message: {int(msg_id)} not known yet")
         for m in msgs:
-            link.send(m)
+            link.send(self.fw.for_link(link, m))
         return V.Outcome(V.ACCEPTED)
+
+    def _global_to_local(self, lat: float | None, lon: float | None, alt: float | None,
+                         frame: int | None) -> tuple[tuple, str]:
+        """Latitude/longitude (deg) and altitude (m; AMSL, or above home in a RELATIVE_ALT frame) -> local NED.
+
+        A None stays None (that axis is not given); the reason is non-empty when the point is refused."""
+        veh = self.fw.vehicle
+        if frame is not None and frame in _FRAMES_RELATIVE and alt is not None:
+            alt = alt + geodetic(*veh.home)[2]
+        elif frame is not None and frame not in _FRAMES_AMSL and frame not in _FRAMES_RELATIVE:
+            return (None, None, None), f"frame {frame} unsupported (GLOBAL, GLOBAL_RELATIVE_ALT and their _INT)"
+        for v in (lat, lon, alt):
+            if v is not None and not math.isfinite(v):
+                return (None, None, None), "non-finite field"
+        if (lat is not None and not -90.0 <= lat <= 90.0) or (lon is not None and not -180.0 <= lon <= 180.0):
+            return (None, None, None), f"{lat}, {lon} is no latitude, longitude"
+        n, e, d = ned_from_geodetic(0.0 if lat is None else lat, 0.0 if lon is None else lon,
+                                    0.0 if alt is None else alt)
+        out = (None if lat is None else n, None if lon is None else e, None if alt is None else d)
+        if any(v is not None and abs(v) > HOME_MAX_OFFSET_M for v in out):
+            return (None, None, None), f"beyond {HOME_MAX_OFFSET_M / 1000:g} km from the local origin"
+        return out, ""
+
+    def _reposition(self, p: list[float], frame: int | None) -> V.Outcome:
+        """MAV_CMD_DO_REPOSITION (MAVProxy's `guided`): fly to lat (p5), lon (p6), alt (p7), yaw p4 deg (NaN: keep).
+
+        NaN latitude, longitude or altitude keeps that coordinate (COMMAND_LONG: altitude above mean sea level)."""
+        veh = self.fw.vehicle
+        flags = p[1]
+        if not math.isfinite(flags) or flags != round(flags) or flags < 0:
+            return V.Outcome(V.DENIED, f"reposition refused: param2 flags {flags:g} are not a bit mask")
+        if math.isinf(p[3]):
+            return V.Outcome(V.DENIED, "reposition refused: yaw not finite")
+        given = [None if math.isnan(v) else v for v in (p[4], p[5], p[6])]
+        (x, y, z), why = self._global_to_local(*given, frame)
+        if why:
+            return V.Outcome(V.DENIED, "reposition refused: " + why)
+        yaw = None if math.isnan(p[3]) else math.radians(p[3])
+        return veh.reposition((x, y, z), yaw, bool(int(flags) & REPOSITION_CHANGE_MODE), self.fw.now_us())
 
     def _set_home(self, p: list[float], frame: int | None) -> V.Outcome:
         """MAV_CMD_DO_SET_HOME: param1 1 = here; else latitude, longitude (params 5, 6) and altitude (param 7)."""
@@ -322,19 +396,52 @@ class GcsHandler:
 
     # --- setpoints ---------------------------------------------------------------------------------
     def _set_position_target(self, link, msg) -> None:
-        if msg.coordinate_frame != _m.MAV_FRAME_LOCAL_NED:
-            self._stream_notice("pos", f"setpoint rejected: frame {msg.coordinate_frame} unsupported "
-                                       f"(use MAV_FRAME_LOCAL_NED=1)", link)
+        frame = msg.coordinate_frame
+        if frame not in FRAMES_LOCAL:
+            self._stream_notice("pos", f"setpoint rejected: frame {frame} unsupported (LOCAL_NED 1, LOCAL_OFFSET_NED 7, "
+                                       f"BODY_NED 8, BODY_OFFSET_NED 9, BODY_FRD 12)", link)
             return
         mask = msg.type_mask
-        use = (not mask & PT_IGNORE_X, not mask & PT_IGNORE_Y, not mask & PT_IGNORE_Z, not mask & PT_IGNORE_YAW)
+        pos = _masked(mask, (PT_IGNORE_X, PT_IGNORE_Y, PT_IGNORE_Z), (msg.x, msg.y, msg.z))
+        vel = _masked(mask, (PT_IGNORE_VX, PT_IGNORE_VY, PT_IGNORE_VZ), (msg.vx, msg.vy, msg.vz))
+        (yaw,) = _masked(mask, (PT_IGNORE_YAW,), (msg.yaw,))
+        (yaw_rate,) = _masked(mask, (PT_IGNORE_YAW_RATE,), (msg.yaw_rate,))
         veh = self.fw.vehicle
-        before = (veh.target_pos, veh.target_yaw, veh.mode)
-        out = veh.position_setpoint(_f(msg.x), _f(msg.y), _f(msg.z), _f(msg.yaw), use)
+        if frame != FRAME_LOCAL_NED:
+            pos, vel, yaw = _local_from_frame(frame, pos, vel, yaw, veh.pos, veh.yaw)
+        self._offboard(link, pos, vel, yaw, yaw_rate)
+
+    def _set_position_target_global(self, link, msg) -> None:
+        mask = msg.type_mask
+        lat, lon, alt = _masked(mask, (PT_IGNORE_X, PT_IGNORE_Y, PT_IGNORE_Z),
+                                (msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
+        pos, why = self._global_to_local(lat, lon, alt, int(msg.coordinate_frame))
+        if why:
+            self._stream_notice("pos", "setpoint rejected: " + why, link)
+            return
+        vel = _masked(mask, (PT_IGNORE_VX, PT_IGNORE_VY, PT_IGNORE_VZ), (msg.vx, msg.vy, msg.vz))
+        (yaw,) = _masked(mask, (PT_IGNORE_YAW,), (msg.yaw,))
+        (yaw_rate,) = _masked(mask, (PT_IGNORE_YAW_RATE,), (msg.yaw_rate,))
+        self._offboard(link, pos, vel, yaw, yaw_rate)
+
+    def _offboard(self, link, pos, vel, yaw, yaw_rate) -> None:
+        veh = self.fw.vehicle
+        before = (veh.target_pos, veh.target_yaw, veh.mode, veh.target_vel)
+        out = veh.offboard_setpoint(pos, vel, yaw, yaw_rate, self.fw.now_us())
         if not out.ok:
             self._stream_notice("pos", out.reason, link)
-        elif (veh.target_pos, veh.target_yaw, veh.mode) != before:
+        elif (veh.target_pos, veh.target_yaw, veh.mode, veh.target_vel) != before:
             self._echo(link, _m.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
+
+    def _set_mode_message(self, link, msg) -> None:
+        """SET_MODE (deprecated but still sent by some clients): the full custom_mode, acknowledged as ArduPilot does."""
+        mode, why = M.decode_set_mode(msg.base_mode, msg.custom_mode)
+        veh = self.fw.vehicle
+        out = V.Outcome(V.DENIED, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
+        if not out.ok:
+            self.fw.statustext(out.reason, SEV_WARNING, link)
+        link.send(_m.MAVLink_command_ack_message(MSG_SET_MODE, out.result, 0, 0, msg.get_srcSystem(),
+                                                 msg.get_srcComponent()))
 
     def _set_attitude_target(self, link, msg) -> None:
         mask = msg.type_mask
@@ -369,7 +476,7 @@ class GcsHandler:
         runner its setpoint is in force before it releases the plant.
         """
         for m in self.fw.request(msg_id) or []:
-            link.send(m)
+            link.send(self.fw.for_link(link, m))
 
     def _heartbeat(self, link, msg) -> None:
         # a ground station's heartbeat (not another autopilot's): the GCS-lost failsafe watches these
@@ -401,6 +508,31 @@ class GcsHandler:
             return  # a reply to someone else's request
         now_ns = self.fw.now_us() * 1000
         link.send(_m.MAVLink_timesync_message(now_ns, msg.ts1))
+
+
+def _masked(mask: int, bits: tuple[int, ...], values) -> tuple:
+    """Each value whose ignore bit is clear in ``mask`` (as a float), else None."""
+    return tuple(None if mask & b else _f(v) for b, v in zip(bits, values))
+
+
+def _local_from_frame(frame: int, pos, vel, yaw, here, heading: float) -> tuple[tuple, tuple, float | None]:
+    """A target in LOCAL_OFFSET_NED or a BODY_* frame -> local NED, about position ``here`` and ``heading``.
+
+    Positions are offsets from where the vehicle is; in the body frames x is forward and y right, turned by
+    the heading only (roll and pitch are small in position flight), and yaw is relative to the heading."""
+    if frame == FRAME_LOCAL_OFFSET_NED:
+        return tuple(None if p is None else h + p for p, h in zip(pos, here)), vel, yaw
+    c, s = math.cos(heading), math.sin(heading)
+
+    def turn(v):
+        if v[0] is None and v[1] is None:
+            return v
+        fx, fy = v[0] or 0.0, v[1] or 0.0          # one horizontal axis given: the other is 0 in the body
+        return (c * fx - s * fy, s * fx + c * fy, v[2])
+
+    pn = turn(pos)
+    pos_ned = tuple(None if p is None else h + p for p, h in zip(pn, here))
+    return pos_ned, turn(vel), None if yaw is None else heading + yaw
 
 
 def _param_name(raw) -> str:

@@ -14,6 +14,7 @@ import socket
 from dataclasses import dataclass
 from typing import Any
 
+from prunefc.conventions import TABLE_PX4
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner
 from prunefc.signing import (  # noqa: F401 (re-exported)
@@ -179,6 +180,9 @@ class GcsLink:
         self.peer_seen_wall = 0.0
         self.signed = False
         self.timestamps = SigningTimestampStore(None)
+        #: the HEARTBEAT.custom_mode convention spoken here (prunefc.conventions.TABLE_*), and how DO_SET_MODE
+        #: requests are read: PX4's for API clients (MAVSDK), ArduCopter's numbers for MAVProxy's link
+        self.mode_table = TABLE_PX4
 
     def fileno(self) -> int:
         """The socket's descriptor (for select)."""

@@ -25,7 +25,16 @@ import numpy as np
 
 from prunefc.airframe import Airframe
 from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
-from prunefc.conventions import FLAG_SATURATED, MODE_ATTITUDE
+from prunefc.conventions import (
+    FLAG_SATURATED,
+    MODE_ATTITUDE,
+    MODE_LAND,
+    MODE_MISSION,
+    MODE_NAMES,
+    MODE_RTL,
+    MODE_TAKEOFF,
+    custom_mode_of,
+)
 from prunefc.dialect import mavlink
 from prunefc.geodesy import geodetic
 from prunefc.geometry import min_singular_value, wrench_map_for
@@ -181,6 +190,20 @@ class Telemetry:
         if st is None:
             return None
         return st.build(now_us)
+
+    def for_table(self, msg, table: str):
+        """``msg`` for a link of custom-mode convention ``table``: a HEARTBEAT of ours with its mode encoded.
+
+        The heartbeat is built with the firmware's own mode number in ``custom_mode``; each link sends a copy
+        carrying that mode as its clients read it (prunefc.conventions.custom_mode_of).  Other messages
+        are the same on every link."""
+        if msg.get_type() != "HEARTBEAT" or msg.autopilot != MAV_AUTOPILOT or msg.custom_mode not in MODE_NAMES:
+            return msg
+        base = msg.base_mode
+        if msg.custom_mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL, MODE_MISSION):
+            base |= _m.MAV_MODE_FLAG_AUTO_ENABLED
+        return _m.MAVLink_heartbeat_message(msg.type, msg.autopilot, base, custom_mode_of(msg.custom_mode, table),
+                                            msg.system_status, msg.mavlink_version)
 
     # --- builders ------------------------------------------------------------------------------
     def _build_heartbeat(self, now_us: int) -> list:
@@ -407,6 +430,7 @@ class Telemetry:
 #: AUTOPILOT_VERSION.capabilities: only what the firmware does (see Telemetry.autopilot_version)
 CAPABILITIES = (_m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | _m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | _m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 
 

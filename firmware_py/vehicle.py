@@ -25,20 +25,33 @@ Decisions (docs/mavlink.md, "Vehicle logic"):
   has been on the ground for ``LND_DISARM_S`` it disarms.
 - *Geofence*: position setpoints and takeoff heights outside ``GF_RADIUS``
   (horizontal, from home) or ``[0, GF_ALT_MAX]`` (height) are refused.
+- *Modes* (:mod:`firmware_py.modes`): a mode request is judged by the mode
+  machine and carried out here.  Setpoint streams act in OFFBOARD (a stream
+  that starts in IDLE or POSITION selects it), never in LAND, RTL or MISSION.
+- *Velocity setpoints*: the core tracks positions, so a velocity target moves
+  the position target at that velocity every control tick (1 kHz); a velocity
+  target older than ``OFF_VEL_TOUT`` stops the motion (hold where the target is).
+- *Return to launch*: climb to ``RTL_ALT`` above home if lower, fly to over home,
+  land; the target moves at ``RTL_SPEED`` along each leg, and a leg ends when the
+  vehicle is within ``RTL_REACHED_M`` of its end and nearly still.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+from firmware_py import modes as M
 from firmware_py.params import Param
 from prunefc.attitude import euler_from_quaternion
 from prunefc.conventions import (  # HEARTBEAT custom_mode values: one definition, shared with the ground station
     MODE_ATTITUDE,
     MODE_IDLE,
     MODE_LAND,
+    MODE_MISSION,  # noqa: F401 - re-exported with the others
     MODE_NAMES,  # noqa: F401 - re-exported: firmware_py.vehicle.MODE_* name the vehicle's modes
+    MODE_OFFBOARD,
     MODE_POSITION,
+    MODE_RTL,
     MODE_TAKEOFF,
 )
 from prunefc.wallclock import WallClock
@@ -76,6 +89,11 @@ FIRMWARE_PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("FS_TILT_MAX", 60.0, 0.0, 180.0, "deg", "tilt beyond this triggers FS_ACTION (0 off)", "fw.fs_tilt_max"),
     Param("FS_ACTION", 0, 0, 1, "-", "tilt / non-finite state failsafe: 0 disarm, 1 land", "fw.fs_action",
           integer=True),
+    Param("RTL_ALT", 5.0, 0.5, 10000.0, "m", "return to launch: climb to this height above home if lower "
+          "(at most GF_ALT_MAX)", "fw.rtl_alt"),
+    Param("RTL_SPEED", 1.0, 0.1, 10.0, "m/s", "return to launch: speed of the target along the climb and the way home",
+          "fw.rtl_speed"),
+    Param("OFF_VEL_TOUT", 0.5, 0.05, 10.0, "s", "offboard velocity target older than this -> hold", "fw.off_vel_tout"),
 )}
 
 _GROUND_SPEED = 0.3      # m/s: slower than this near home counts as on the ground
@@ -85,6 +103,11 @@ _GROUND_SPEED = 0.3      # m/s: slower than this near home counts as on the grou
 #: 5 mm "below home" and was refused); 0.1 m is six of those sigmas and far from the ground
 HOME_FLOOR_TOL_M = 0.1
 _LAND_BELOW = 0.3        # m: the landing ramp ends this far below home
+#: m: a return-to-launch leg is done when the vehicle is this close to the leg's end, and slower than
+#: _GROUND_SPEED (then the next leg starts)
+RTL_REACHED_M = 0.3
+#: return-to-launch legs
+RTL_CLIMB, RTL_HOME, RTL_LAND = 1, 2, 3
 _WIRE_TOL = 1e-6         # m or rad: float32 rounding of a range limit on the wire is not "out of range"
 
 
@@ -132,6 +155,17 @@ class Vehicle:
         self.target_yaw = 0.0
         self.target_att = (0.0, 0.0, 0.0, 0.0)   # roll, pitch, yaw, thrust N
         self.deform_refused = False
+        # offboard velocity target: per axis (x, y, z NED, m/s) or None where the axis holds its position;
+        # yaw rate rad/s or None; integrated into the position target every control tick
+        self.target_vel: tuple[float | None, float | None, float | None] = (None, None, None)
+        self.target_yaw_rate: float | None = None
+        self._vel_sp_us = 0
+        self._vel_last_us = 0
+        # return to launch: the current leg, its start point and the time it started
+        self.rtl_leg = 0
+        self._rtl_from = (0.0, 0.0, 0.0)
+        self._rtl_to = (0.0, 0.0, 0.0)
+        self._rtl_t0 = 0
         self._land_t0 = 0
         self._land_z0 = 0.0
         self._ground_since: int | None = None
@@ -190,6 +224,8 @@ class Vehicle:
         self._update_landed(time_us)
         if self.armed:
             self._check_failsafes(time_us, q)
+        if self.armed and self.mode == MODE_OFFBOARD and self._velocity_active():
+            self._velocity_step(time_us)
 
     @property
     def yaw(self) -> float:
@@ -229,14 +265,16 @@ class Vehicle:
                     self.gcs_lost = True
                     self._gcs_lost_us = now_us
                     self.failsafes += 1
-                    if self.mode not in (MODE_LAND,):
+                    if self.mode not in (MODE_LAND, MODE_RTL):   # already coming down / home
                         self._hold_here()
                     self.events.append(f"failsafe: GCS lost for {gcs_to:g} s, holding position")
-            elif self.mode != MODE_LAND and now_us - self._gcs_lost_us > vals["FS_GCS_LAND_S"] * 1e6:
+            elif self.mode not in (MODE_LAND, MODE_RTL) and now_us - self._gcs_lost_us > vals["FS_GCS_LAND_S"] * 1e6:
                 self.land(now_us)
                 self.events.append("failsafe: GCS still lost, landing")
 
     def _hold_here(self) -> None:
+        self._stop_velocity()
+        self.rtl_leg = 0
         x, y, z = self.pos
         self.target_pos = (x, y, z)
         self.target_yaw = self.yaw
@@ -287,9 +325,12 @@ class Vehicle:
                 self.mode = MODE_POSITION
                 self.landed_state = LANDED_IN_AIR
                 self.events.append(f"takeoff complete at {self.height():.2f} m")
-        elif self.mode == MODE_LAND:
+        elif self.mode == MODE_LAND or (self.mode == MODE_RTL and self.rtl_leg == RTL_LAND):
             self.landed_state = LANDED_LANDING
             self._land_step(now_us)
+        elif self.mode == MODE_RTL:
+            self.landed_state = LANDED_IN_AIR     # climbing or on the way home (the last leg lands: LANDING)
+            self._rtl_step(now_us)
         elif self.landed_state in (LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_LANDING):
             self.landed_state = LANDED_ON_GROUND if self.on_ground() else LANDED_IN_AIR
         elif self.landed_state == LANDED_TAKEOFF:
@@ -342,6 +383,8 @@ class Vehicle:
         self.core.disarm()
         self.armed = False
         self.mode = MODE_IDLE
+        self.rtl_leg = 0
+        self._stop_velocity()
         self._ground_since = None
 
     def disarm(self, force: bool = False) -> Outcome:
@@ -358,7 +401,7 @@ class Vehicle:
         """Climb to ``height`` above home (NaN: ``TKO_ALT``) over the current point."""
         if not self.armed:
             return Outcome(TEMPORARILY_REJECTED, "takeoff refused: disarmed")
-        if self.mode in (MODE_TAKEOFF, MODE_LAND) or self.landed_state == LANDED_IN_AIR:
+        if self.mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL) or self.landed_state == LANDED_IN_AIR:
             return Outcome(TEMPORARILY_REJECTED, "takeoff refused: already flying")
         if math.isnan(height):
             height = self.values["TKO_ALT"]
@@ -385,16 +428,163 @@ class Vehicle:
             return Outcome(TEMPORARILY_REJECTED, "land refused: disarmed")
         if self.mode == MODE_LAND:
             return Outcome(ACCEPTED, "already landing")
-        x, y, z = self.pos
+        self.rtl_leg = 0
+        self._begin_descent(now_us, self.pos[0], self.pos[1], self.yaw)
+        self.mode = MODE_LAND
+        return Outcome(ACCEPTED)
+
+    def _begin_descent(self, now_us: int, x: float, y: float, yaw: float) -> None:
+        """Start the landing ramp over (x, y) from the current height at firmware time ``now_us``."""
+        self._stop_velocity()
+        z = self.pos[2]
         self.target_pos = (x, y, z)
-        self.target_yaw = self.yaw
+        self.target_yaw = yaw
         self._land_t0 = now_us
         self._land_z0 = z
         self._ground_since = None
-        self.mode = MODE_LAND
         self.landed_state = LANDED_LANDING
-        self.core.set_position_target(x, y, z, self.yaw)
+        self.core.set_position_target(x, y, z, yaw)
+
+    # --- modes (firmware_py.modes judges, this carries out) ------------------------------------------
+    def mode_facts(self, now_us: int) -> M.Facts:
+        """What the mode machine is told about the vehicle now."""
+        sp_to = self.values["FS_SP_TIMEOUT"]
+        fresh = self.mode == MODE_ATTITUDE and (sp_to <= 0.0 or now_us - self.att_sp_us <= sp_to * 1e6)
+        return M.Facts(armed=self.armed, on_ground=self.have_state and self.on_ground()
+                       and self.mode != MODE_TAKEOFF, attitude_stream=fresh)
+
+    def set_mode(self, requested: int, now_us: int) -> Outcome:
+        """MAV_CMD_DO_SET_MODE / SET_MODE: enter ``requested`` if the mode machine allows it now."""
+        if not self.have_state or not self.state_finite:
+            return Outcome(TEMPORARILY_REJECTED, f"mode {M.name(requested)} refused: no finite state yet")
+        d = M.transition(self.mode, requested, self.mode_facts(now_us))
+        if not d.ok or not d.change:
+            return Outcome(d.result, d.reason)
+        if requested == MODE_TAKEOFF:
+            return self.takeoff(math.nan)
+        if requested == MODE_LAND:
+            return self.land(now_us)
+        if requested == MODE_RTL:
+            return self.return_to_launch(now_us)
+        if requested == MODE_POSITION:
+            self._hold_here()
+            return Outcome(ACCEPTED)
+        if requested == MODE_OFFBOARD:
+            # from a plan of the firmware's own (takeoff, land, return) the vehicle stops where it is;
+            # from a hold it keeps its target, which a setpoint stream then moves
+            if self.mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL):
+                self._hold_here()
+            self.mode = MODE_OFFBOARD     # a landing's LANDING state is re-detected on the next tick
+            return Outcome(ACCEPTED)
+        return Outcome(DENIED, f"mode {M.name(requested)} cannot be entered")   # the machine allows no other
+
+    def return_to_launch(self, now_us: int) -> Outcome:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH / mode RTL: climb to RTL_ALT if lower, fly over home, land."""
+        if not self.armed:
+            return Outcome(TEMPORARILY_REJECTED, "return to launch refused: disarmed")
+        if self.mode == MODE_RTL:
+            return Outcome(ACCEPTED, "already returning")
+        if self.mode != MODE_TAKEOFF and self.on_ground():
+            return Outcome(TEMPORARILY_REJECTED, "return to launch refused: on the ground")
+        self._stop_velocity()
+        self.mode = MODE_RTL
+        x, y, z = self.pos
+        rtl_z = self.home[2] - min(self.values["RTL_ALT"], self.values["GF_ALT_MAX"])
+        self.target_yaw = self.yaw
+        if z > rtl_z:                                 # lower than RTL_ALT (NED: z larger): climb first
+            self._rtl_leg(RTL_CLIMB, (x, y, z), (x, y, rtl_z), now_us)
+        else:
+            self._rtl_leg(RTL_HOME, (x, y, z), (self.home[0], self.home[1], z), now_us)
         return Outcome(ACCEPTED)
+
+    def _rtl_leg(self, leg: int, start, end, now_us: int) -> None:
+        self.rtl_leg = leg
+        self._rtl_from = tuple(float(v) for v in start)
+        self._rtl_to = tuple(float(v) for v in end)
+        self._rtl_t0 = now_us
+        self.target_pos = self._rtl_from
+        self.core.set_position_target(*self._rtl_from, self.target_yaw)
+
+    def _rtl_step(self, now_us: int) -> None:
+        """Move the target along the current leg at RTL_SPEED; start the next leg once the vehicle is there."""
+        (x0, y0, z0), (x1, y1, z1) = self._rtl_from, self._rtl_to
+        length = math.dist(self._rtl_from, self._rtl_to)
+        s = (now_us - self._rtl_t0) * 1e-6 * self.values["RTL_SPEED"]
+        f = 1.0 if length <= s or length == 0.0 else s / length
+        target = (x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, z0 + (z1 - z0) * f)
+        self.target_pos = target
+        self.core.set_position_target(*target, self.target_yaw)
+        vx, vy, vz = self.vel
+        # the next leg starts once the vehicle is there and nearly still: a landing begun while it still
+        # drifts sideways touches down moving, and a quadrotor tips over on its legs
+        if f < 1.0 or math.dist(self.pos, self._rtl_to) > RTL_REACHED_M \
+                or vx * vx + vy * vy + vz * vz > _GROUND_SPEED * _GROUND_SPEED:
+            return
+        if self.rtl_leg == RTL_CLIMB:
+            self._rtl_leg(RTL_HOME, self._rtl_to, (self.home[0], self.home[1], z1), now_us)
+        else:
+            self.rtl_leg = RTL_LAND
+            self._begin_descent(now_us, x1, y1, self.target_yaw)
+            self.events.append("return to launch: over home, landing")
+
+    def reposition(self, pos, yaw: float | None, change_mode: bool, now_us: int) -> Outcome:
+        """MAV_CMD_DO_REPOSITION: fly to ``pos`` (local NED; None = that coordinate kept) in OFFBOARD.
+
+        A command, not a stream: with ``change_mode`` (the flag MAVProxy's `guided` sets) it also ends a
+        landing or a return; without it the vehicle must already be in a mode that takes targets."""
+        if not self.armed:
+            return Outcome(TEMPORARILY_REJECTED, "reposition refused: disarmed")
+        if self.mode != MODE_TAKEOFF and self.on_ground():
+            return Outcome(TEMPORARILY_REJECTED, "reposition refused: on the ground (take off first)")
+        if self.mode in M.AUTONOMOUS and not change_mode:
+            return Outcome(TEMPORARILY_REJECTED, f"reposition refused in {M.name(self.mode)} "
+                                                 "(param2 bit 1 changes the mode)")
+        x, y, z = self.pos
+        nx, ny, nz = (h if v is None else v for v, h in zip(pos, (x, y, z)))
+        fence = self.fence_check(nx, ny, nz)
+        if fence:
+            return Outcome(DENIED, "reposition refused: " + fence)
+        self._stop_velocity()
+        self.rtl_leg = 0
+        self.target_pos = (nx, ny, nz)
+        self.target_yaw = self.target_yaw if yaw is None else math.remainder(yaw, 2 * math.pi)
+        self.core.set_position_target(nx, ny, nz, self.target_yaw)
+        self.mode = MODE_OFFBOARD     # a landing's LANDING state is re-detected on the next tick
+        return Outcome(ACCEPTED)
+
+    # --- offboard velocity targets ---------------------------------------------------------------------
+    def _velocity_active(self) -> bool:
+        return self.target_yaw_rate is not None or any(v is not None for v in self.target_vel)
+
+    def _stop_velocity(self) -> None:
+        self.target_vel = (None, None, None)
+        self.target_yaw_rate = None
+
+    def _velocity_step(self, now_us: int) -> None:
+        """Integrate the velocity target into the position target (one control tick); stale -> hold."""
+        if now_us - self._vel_sp_us > self.values["OFF_VEL_TOUT"] * 1e6:
+            self._stop_velocity()
+            self.events.append(f"velocity target older than OFF_VEL_TOUT={self.values['OFF_VEL_TOUT']:g} s: hold")
+            return
+        dt = max(0, now_us - self._vel_last_us) * 1e-6
+        self._vel_last_us = now_us
+        if dt == 0.0:
+            return
+        tx, ty, tz = self.target_pos
+        vx, vy, vz = self.target_vel
+        nx = tx if vx is None else tx + vx * dt
+        ny = ty if vy is None else ty + vy * dt
+        nz = tz if vz is None else tz + vz * dt
+        fence = self.fence_check(nx, ny, nz)
+        if fence:
+            self._stop_velocity()
+            self.events.append("velocity target stopped at the geofence: " + fence)
+            return
+        nyaw = self.target_yaw if self.target_yaw_rate is None else \
+            math.remainder(self.target_yaw + self.target_yaw_rate * dt, 2 * math.pi)
+        self.target_pos = (nx, ny, nz)
+        self.target_yaw = nyaw
+        self.core.set_position_target(nx, ny, nz, nyaw)
 
     def _take_home(self, pos: tuple[float, float, float]) -> None:
         """Home and the ground reference := ``pos`` (the vehicle stands there)."""
@@ -434,28 +624,46 @@ class Vehicle:
 
     def position_setpoint(self, x: float, y: float, z: float, yaw: float, use: tuple[bool, bool, bool, bool]) -> Outcome:
         """An offboard position/yaw target; ``use`` says which of x, y, z, yaw the type_mask enables."""
+        pos = tuple(v if u else None for v, u in zip((x, y, z), use[:3]))
+        return self.offboard_setpoint(pos, (None, None, None), yaw if use[3] else None, None, self.time_us)
+
+    def offboard_setpoint(self, pos, vel, yaw: float | None, yaw_rate: float | None, now_us: int) -> Outcome:
+        """An offboard target, local NED: per axis a position (m), else a velocity (m/s), else None (kept).
+
+        ``yaw`` (rad) or ``yaw_rate`` (rad/s) likewise.  Accepted in the modes :func:`modes.setpoint_mode`
+        allows (selecting OFFBOARD); velocities move the position target every tick (:meth:`_velocity_step`)."""
         if not self.armed:
             return Outcome(TEMPORARILY_REJECTED, "setpoint ignored: disarmed")
-        if not any(use):
-            return Outcome(UNSUPPORTED, "setpoint ignored: only position and yaw targets are supported")
-        vals = [v for v, u in zip((x, y, z, yaw), use) if u]
-        if not _finite(*vals):
+        pos, vel = tuple(pos), tuple(vel)
+        uses_vel = any(v is not None for v, p in zip(vel, pos) if p is None) or (yaw is None and yaw_rate is not None)
+        if all(p is None for p in pos) and yaw is None and not uses_vel:
+            return Outcome(UNSUPPORTED, "setpoint ignored: only position, velocity and yaw targets are supported")
+        given = [v for v in (*pos, *vel, yaw, yaw_rate) if v is not None]
+        if not _finite(*given):
             return Outcome(DENIED, "setpoint rejected: non-finite field")
+        new_mode, why = M.setpoint_mode(self.mode, "position")
+        if new_mode is None:
+            return Outcome(TEMPORARILY_REJECTED, why)
+        if uses_vel and new_mode != MODE_OFFBOARD:
+            return Outcome(TEMPORARILY_REJECTED, f"velocity setpoint ignored in {M.name(self.mode)}")
         tx, ty, tz = self.target_pos
-        nx = x if use[0] else tx
-        ny = y if use[1] else ty
-        nz = z if use[2] else tz
-        nyaw = math.remainder(yaw, 2 * math.pi) if use[3] else self.target_yaw
+        nx = tx if pos[0] is None else pos[0]
+        ny = ty if pos[1] is None else pos[1]
+        nz = tz if pos[2] is None else pos[2]
+        nyaw = self.target_yaw if yaw is None else math.remainder(yaw, 2 * math.pi)
         fence = self.fence_check(nx, ny, nz)
         if fence:
             return Outcome(DENIED, "setpoint rejected: " + fence)
-        if self.mode == MODE_LAND:
-            self.events.append("landing cancelled by a new position target")
         self.target_pos = (nx, ny, nz)
         self.target_yaw = nyaw
         self.core.set_position_target(nx, ny, nz, nyaw)
-        if self.mode != MODE_TAKEOFF:
-            self.mode = MODE_POSITION
+        # a velocity on the axes without a position; an axis given as a position holds it
+        self.target_vel = tuple(v if p is None else None for v, p in zip(vel, pos))
+        self.target_yaw_rate = yaw_rate if yaw is None else None
+        if uses_vel:
+            self._vel_sp_us = now_us
+            self._vel_last_us = max(self._vel_last_us, self.time_us)
+        self.mode = new_mode
         return Outcome(ACCEPTED)
 
     def fence_check(self, x: float, y: float, z: float) -> str:
@@ -486,13 +694,15 @@ class Vehicle:
         roll, pitch, yaw = euler_from_quaternion((w / n, x / n, y / n, z / n))
         if abs(roll) > tilt_max or abs(pitch) > tilt_max:
             return Outcome(DENIED, f"attitude target rejected: tilt beyond FC_TILT_MAX={math.degrees(tilt_max):.0f} deg")
+        new_mode, why = M.setpoint_mode(self.mode, "attitude")
+        if new_mode is None:
+            return Outcome(TEMPORARILY_REJECTED, why)
         thrust_n = thrust * self.max_thrust()
         self.target_att = (roll, pitch, yaw, thrust_n)
         self.core.set_attitude_target(roll, pitch, yaw, thrust_n)
         self.att_sp_us = now_us
-        if self.mode == MODE_LAND:
-            self.events.append("landing cancelled by a new attitude target")
-        self.mode = MODE_ATTITUDE
+        self._stop_velocity()
+        self.mode = new_mode
         return Outcome(ACCEPTED)
 
     def max_thrust(self) -> float:

@@ -12,7 +12,7 @@ import math
 from typing import Any, Sequence
 
 from prunefc.attitude import quaternion_from_euler
-from prunefc.conventions import MODE_ATTITUDE
+from prunefc.conventions import MODE_ATTITUDE, mode_of_custom_mode
 from prunefc.wallclock import SYSTEM, WallClock
 
 from .commands import CommandProtocol
@@ -90,7 +90,8 @@ class FlightActions:
                 hb = inbox.latest.get("HEARTBEAT")
                 return (inbox.counts.get("POSITION_TARGET_LOCAL_NED", 0) > n_pt and pt is not None
                         and (f32(pt.x), f32(pt.y), f32(pt.z)) == target
-                        and inbox.counts.get("HEARTBEAT", 0) > n_hb and hb.custom_mode != MODE_ATTITUDE)
+                        and inbox.counts.get("HEARTBEAT", 0) > n_hb
+                        and mode_of_custom_mode(hb.custom_mode) != MODE_ATTITUDE)
 
             self.link.send(_m.MAVLink_set_position_target_local_ned_message(
                 inbox.time_boot_ms, inbox.target_system, inbox.target_component, _m.MAV_FRAME_LOCAL_NED, mask,
@@ -139,7 +140,7 @@ class FlightActions:
 
         Setpoints have no ACK in MAVLink; this asks for a ``HEARTBEAT`` after
         each send and returns once its ``custom_mode`` says attitude mode
-        (``prunefc.conventions.MODE_ATTITUDE``), or raises on a refusal
+        (``prunefc.conventions.MODE_ATTITUDE``, in either link's convention), or raises on a refusal
         ``STATUSTEXT`` or a timeout.  Attitude targets are a stream: the
         firmware holds position when they stop for ``FS_SP_TIMEOUT`` (0.5 s);
         with ``duration`` the target is re-sent every 0.1 s of vehicle time
@@ -152,7 +153,7 @@ class FlightActions:
 
         def in_mode():
             hb = inbox.latest.get("HEARTBEAT")
-            return hb is not None and hb is not start_hb and hb.custom_mode == MODE_ATTITUDE
+            return hb is not None and hb is not start_hb and mode_of_custom_mode(hb.custom_mode) == MODE_ATTITUDE
 
         start_hb = inbox.latest.get("HEARTBEAT")
         while True:
@@ -174,7 +175,7 @@ class FlightActions:
                 break
             if self.wall.monotonic() > deadline:
                 raise GcsError(f"attitude: the firmware never reported attitude mode "
-                               f"(HEARTBEAT custom_mode {MODE_ATTITUDE})")
+                               f"(HEARTBEAT custom_mode of MODE_ATTITUDE)")
         if duration:
             end_ms = inbox.time_boot_ms + duration * 1000
             msg = _m.MAVLink_set_attitude_target_message(

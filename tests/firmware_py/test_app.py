@@ -190,7 +190,7 @@ def test_flight_commands_states_and_refusals(rig):
            (m.MAV_FRAME_LOCAL_NED, 500.0, 0.0, -1.0, 0.0, "GF_RADIUS"),
            (m.MAV_FRAME_LOCAL_NED, 0.0, 0.0, 1.0, 0.0, "below home"),
            (m.MAV_FRAME_LOCAL_NED, 0.0, 0.0, fw.vehicle.home[2] + 0.11, 0.0, "below home"),   # past the 0.1 m
-           (m.MAV_FRAME_BODY_NED, 0.0, 0.0, -1.0, 0.0, "frame")]
+           (m.MAV_FRAME_MISSION, 0.0, 0.0, -1.0, 0.0, "frame")]
     fw.handler.notice_interval_s = 0.0   # streamed refusals are reported at most 1/s; here every one
     fw.repeats.interval_s = 0.0          # and identical warnings at most once per 10 s; here every one
     for frame, x, y, z, yaw, word in bad:

@@ -2,11 +2,12 @@
 
 One table (``CASES``) lists, for every command (``COMMAND_LONG`` and, for the
 same cases, ``COMMAND_INT``) and every setpoint message (``SET_POSITION_TARGET_LOCAL_NED``,
-``SET_ATTITUDE_TARGET``, ``PRUNEFC_DEFORM_SETPOINT``, ``PARAM_SET``), each field
+``SET_POSITION_TARGET_GLOBAL_INT``, ``SET_ATTITUDE_TARGET``, ``PRUNEFC_DEFORM_SETPOINT``, ``PARAM_SET``,
+``SET_MODE``), each field
 set to NaN, +inf, -inf and out of its documented range, and the wrong-state
 requests (arm while falling, takeoff while disarmed or flying, disarm or a
-controller change in flight, setpoints beyond the geofence, a singular
-deformation).  Each case must get the ``MAV_RESULT`` of docs/mavlink.md's table
+controller change in flight, setpoints beyond the geofence or during a landing
+or a return, a mode the vehicle cannot enter now, a singular deformation).  Each case must get the ``MAV_RESULT`` of docs/mavlink.md's table
 (commands), a ``STATUSTEXT`` naming the reason, and leave the vehicle's state
 exactly as it was (a snapshot of armed/mode/landed state, home, targets, the
 core's setpoint, arm commands, controller and every parameter value, and
@@ -27,6 +28,7 @@ from support.bench import Bench, texts
 from support.fakes import m
 
 from firmware_py import vehicle as V
+from prunefc.conventions import px4_custom_mode
 from prunefc.geometry import MIN_SINGULAR_VALUE, min_singular_value, wrench_map_for
 
 NAN, INF = math.nan, math.inf
@@ -34,8 +36,9 @@ BAD_FLOATS = (NAN, INF, -INF)
 ACC, TMP, DEN, UNS = (m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_TEMPORARILY_REJECTED, m.MAV_RESULT_DENIED,
                       m.MAV_RESULT_UNSUPPORTED)
 POS_MASK = 0b0000100111111000      # position + yaw, ignore velocity/acceleration/yaw rate
+VEL_MASK = 0b0000110111000111      # velocity only
 ATT_MASK = 0b111                   # attitude + thrust, ignore body rates
-STATES = ("no_state", "ground", "ground_armed", "airborne", "falling", "folded")
+STATES = ("no_state", "ground", "ground_armed", "airborne", "falling", "folded", "landing", "returning")
 
 
 @dataclass
@@ -44,10 +47,11 @@ class Case:
 
     name: str
     state: str
-    kind: str                       # "cmd", "pos", "att", "deform", "param"
+    kind: str                       # "cmd", "pos", "gpos", "att", "deform", "param", "mode"
     args: tuple
-    result: int | None              # MAV_RESULT for commands; None for setpoints/parameters (no ACK)
+    result: int | None              # MAV_RESULT for commands and SET_MODE; None for setpoints/parameters (no ACK)
     words: tuple[str, ...] = field(default_factory=tuple)   # every one must appear in one STATUSTEXT
+    long_only: bool = False         # COMMAND_INT reads the point from x, y, z in its frame: another case
 
     def __str__(self) -> str:
         return self.name
@@ -103,6 +107,37 @@ def _command_cases() -> list[Case]:
     field_cases("set_home", home, "ground", (1,), 0, (*BAD_FLOATS, 2.0, 0.5), DEN, ("set home", "param1"))
     for mid in (395, 397):   # COMPONENT_INFORMATION, COMPONENT_METADATA: no metadata files here
         out.append(Case(f"request.component-metadata-{mid}", "ground", "cmd", (req, mid), UNS, (str(mid), "unsupported")))
+    mode = m.MAV_CMD_DO_SET_MODE      # the bench talks on the API link: PX4 main / sub modes in param2 / param3
+    base_mode = (1, 6, 0)             # CUSTOM_MODE_ENABLED, OFFBOARD
+    for i in range(3):
+        field_cases("set_mode", mode, "airborne", base_mode, i, BAD_FLOATS, DEN, ("set mode", "finite"))
+    field_cases("set_mode", mode, "airborne", base_mode, 1, (1.5, -6.0), DEN, ("set mode", "not mode numbers"))
+    field_cases("set_mode", mode, "airborne", base_mode, 0, (0.0, 128.0), DEN, ("CUSTOM_MODE_ENABLED",))
+    field_cases("set_mode", mode, "airborne", base_mode, 1, (1.0, 5.0, 8.0, 99.0), DEN, ("PX4 mode", "unsupported"))
+    field_cases("set_mode", mode, "airborne", (1, 4, 0), 2, (0.0, 7.0, 8.0, 99.0), DEN, ("PX4 mode", "unsupported"))
+    rpos = m.MAV_CMD_DO_REPOSITION
+    base_rpos = (-1, 1, 0, NAN, NAN, NAN, NAN)
+    field_cases("reposition", rpos, "airborne", base_rpos, 1, (*BAD_FLOATS, -1.0, 0.5), DEN, ("reposition", "flags"))
+    field_cases("reposition", rpos, "airborne", base_rpos, 3, (INF, -INF), DEN, ("reposition", "yaw"))
+    rtl = m.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    out += [
+        Case("set_mode.no-plant-state", "no_state", "cmd", (mode, *base_mode), TMP, ("no finite state",)),
+        Case("set_mode.offboard.disarmed", "ground", "cmd", (mode, *base_mode), TMP, ("OFFBOARD", "disarmed")),
+        Case("set_mode.land.disarmed", "ground", "cmd", (mode, 1, 4, 6), TMP, ("LAND", "disarmed")),
+        Case("set_mode.mission", "airborne", "cmd", (mode, 1, 4, 4), TMP, ("MISSION", "no mission")),
+        Case("set_mode.mission.ground", "ground_armed", "cmd", (mode, 1, 4, 4), TMP, ("no mission",)),
+        Case("set_mode.attitude-without-stream", "airborne", "cmd", (mode, 1, 7, 0), TMP,
+             ("ATTITUDE", "no attitude target stream")),
+        Case("set_mode.rtl.ground", "ground_armed", "cmd", (mode, 1, 4, 5), TMP, ("RTL", "on the ground")),
+        Case("set_mode.takeoff.airborne", "airborne", "cmd", (mode, 1, 4, 2), TMP, ("TAKEOFF", "already flying")),
+        Case("rtl.disarmed", "ground", "cmd", (rtl,), TMP, ("return to launch refused", "disarmed")),
+        Case("rtl.ground", "ground_armed", "cmd", (rtl,), TMP, ("return to launch refused", "on the ground")),
+        # (COMMAND_INT: the bench's frame LOCAL_NED is no frame for a global point, DENIED before any state)
+        Case("reposition.disarmed", "ground", "cmd", (rpos, *base_rpos), TMP, ("reposition refused", "disarmed"),
+             long_only=True),
+        Case("reposition.ground", "ground_armed", "cmd", (rpos, *base_rpos), TMP,
+             ("reposition refused", "on the ground"), long_only=True),
+    ]
     # wrong state
     out += [
         Case("arm.no-plant-state", "no_state", "cmd", (arm, 1), TMP, ("arm refused", "no state")),
@@ -144,8 +179,48 @@ def _setpoint_cases() -> list[Case]:
             p[i] = v
         out.append(Case(f"pos.geofence.{axis}={v}", "airborne", "pos", (1, POS_MASK, *p), None, ("geofence", word)
                         if False else (word,)))
+    for i, axis in enumerate(("vx", "vy", "vz")):
+        for v in BAD_FLOATS:
+            vel = [0.0, 0.0, 0.0]
+            vel[i] = v
+            out.append(Case(f"vel.{axis}={_fmt(v)}", "airborne", "pos", (1, VEL_MASK, 0.0, 0.0, -2.0, 0.0, vel),
+                            None, ("non-finite",)))
+    for frame in (m.MAV_FRAME_BODY_NED, m.MAV_FRAME_BODY_FRD, m.MAV_FRAME_LOCAL_OFFSET_NED):
+        out.append(Case(f"pos.frame={frame}.geofence", "airborne", "pos", (frame, POS_MASK, 60.0, 0.0, 0.0, 0.0), None,
+                        ("GF_RADIUS",)))
+        out.append(Case(f"pos.frame={frame}.x=nan", "airborne", "pos", (frame, POS_MASK, NAN, 0.0, 0.0, 0.0), None,
+                        ("non-finite",)))
+    for state, word in (("landing", "ignored in LAND"), ("returning", "ignored in RTL")):
+        out.append(Case(f"pos.{state}", state, "pos", (1, POS_MASK, *base_pos), None, (word,)))
+        out.append(Case(f"vel.{state}", state, "pos", (1, VEL_MASK, *base_pos, (1.0, 0.0, 0.0)), None, (word,)))
+        out.append(Case(f"att.{state}", state, "att", (ATT_MASK, [1.0, 0.0, 0.0, 0.0], 0.5), None, (word,)))
+        out.append(Case(f"gpos.{state}", state, "gpos", (6, POS_MASK, 473977420, 85455940, 2.0, 0.0), None, (word,)))
+    # SET_POSITION_TARGET_GLOBAL_INT: home is 47.397742, 8.545594 (prunefc.geodesy); altitude above home (frame 6)
+    lat0, lon0 = 473977420, 85455940
+    for v in BAD_FLOATS:
+        out.append(Case(f"gpos.alt={_fmt(v)}", "airborne", "gpos", (6, POS_MASK, lat0, lon0, v, 0.0), None, ("non-finite",)))
+        out.append(Case(f"gpos.yaw={_fmt(v)}", "airborne", "gpos", (6, POS_MASK, lat0, lon0, 2.0, v), None, ("non-finite",)))
     out += [
-        Case("pos.frame=BODY_NED", "airborne", "pos", (m.MAV_FRAME_BODY_NED, POS_MASK, *base_pos), None, ("frame",)),
+        Case("gpos.frame=TERRAIN", "airborne", "gpos", (11, POS_MASK, lat0, lon0, 2.0, 0.0), None, ("frame", "unsupported")),
+        Case("gpos.frame=LOCAL_NED", "airborne", "gpos", (1, POS_MASK, lat0, lon0, 2.0, 0.0), None, ("frame", "unsupported")),
+        Case("gpos.lat=100deg", "airborne", "gpos", (6, POS_MASK, 1_000_000_000, lon0, 2.0, 0.0), None, ("no latitude",)),
+        Case("gpos.geofence", "airborne", "gpos", (6, POS_MASK, lat0 + 10_000, lon0, 2.0, 0.0), None, ("GF_RADIUS",)),
+        Case("gpos.far", "airborne", "gpos", (6, POS_MASK, lat0 + 5_000_000, lon0, 2.0, 0.0), None, ("beyond", "km")),
+        Case("gpos.alt-above-fence", "airborne", "gpos", (6, POS_MASK, lat0, lon0, 31.0, 0.0), None, ("GF_ALT_MAX",)),
+        Case("gpos.disarmed", "ground", "gpos", (6, POS_MASK, lat0, lon0, 2.0, 0.0), None, ("disarmed",)),
+    ]
+    # SET_MODE: the full custom_mode, answered by a COMMAND_ACK whose command is SET_MODE's message id (11)
+    out += [
+        Case("set_mode_msg.base=0", "airborne", "mode", (0, px4_custom_mode(6)), DEN, ("CUSTOM_MODE_ENABLED",)),
+        Case("set_mode_msg.px4-manual", "airborne", "mode", (1, px4_custom_mode(1)), DEN, ("PX4 mode", "unsupported")),
+        Case("set_mode_msg.px4-auto-99", "airborne", "mode", (1, px4_custom_mode(4, 99)), DEN, ("unsupported",)),
+        Case("set_mode_msg.copter-circle", "airborne", "mode", (1, 7), DEN, ("ArduCopter mode", "unsupported")),
+        Case("set_mode_msg.disarmed", "ground", "mode", (1, px4_custom_mode(6)), TMP, ("OFFBOARD", "disarmed")),
+        Case("set_mode_msg.copter-auto", "airborne", "mode", (1, 3), TMP, ("no mission",)),
+    ]
+    out += [
+        Case("pos.frame=MISSION", "airborne", "pos", (m.MAV_FRAME_MISSION, POS_MASK, *base_pos), None, ("frame",)),
+        Case("pos.frame=LOCAL_FLU", "airborne", "pos", (m.MAV_FRAME_LOCAL_FLU, POS_MASK, *base_pos), None, ("frame",)),
         Case("pos.mask-ignores-all", "airborne", "pos", (1, 0xFFFF, *base_pos), None, ("only position",)),
         Case("pos.disarmed", "ground", "pos", (1, POS_MASK, 0.0, 0.0, -2.0, 0.0), None, ("disarmed",)),
     ]
@@ -222,7 +297,8 @@ def benches(tmp_path_factory):
             b = Bench(tmp_path_factory.mktemp(state), name=state)
             {"no_state": lambda: None, "ground": lambda: b.on_ground(armed=False),
              "ground_armed": lambda: b.on_ground(armed=True), "airborne": b.airborne, "falling": b.falling,
-             "folded": lambda: _fold_three(b)}[state]()
+             "folded": lambda: _fold_three(b), "landing": lambda: _airborne_then(b, m.MAV_CMD_NAV_LAND),
+             "returning": lambda: _airborne_then(b, m.MAV_CMD_NAV_RETURN_TO_LAUNCH)}[state]()
             made[state] = b
         return made[state]
 
@@ -238,6 +314,12 @@ def _fold_three(b: Bench) -> None:
         assert ack.result == ACC
 
 
+def _airborne_then(b: Bench, cmd: int) -> None:
+    b.airborne()
+    ack, _ = b.command(cmd)
+    assert ack.result == ACC
+
+
 def _full_snapshot(b: Bench) -> tuple:
     tel = tuple((k, st.interval_us) for k, st in sorted(b.fw.telemetry.streams.items()))
     return b.snapshot() + (tel,)
@@ -246,8 +328,17 @@ def _full_snapshot(b: Bench) -> tuple:
 def _send_setpoint(b: Bench, case: Case) -> list:
     a = case.args
     if case.kind == "pos":
-        frame, mask, x, y, z, yaw = a
-        msg = m.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0)
+        frame, mask, x, y, z, yaw, *vel = a
+        vx, vy, vz = vel[0] if vel else (0.0, 0.0, 0.0)
+        msg = m.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, x, y, z, vx, vy, vz, 0, 0, 0,
+                                                              yaw, 0)
+    elif case.kind == "gpos":
+        frame, mask, lat, lon, alt, yaw = a
+        msg = m.MAVLink_set_position_target_global_int_message(0, 1, 1, frame, mask, lat, lon, alt, 0, 0, 0, 0, 0, 0,
+                                                               yaw, 0)
+    elif case.kind == "mode":
+        base, custom = a
+        msg = m.MAVLink_set_mode_message(1, base, custom)
     elif case.kind == "att":
         mask, q, thrust = a
         msg = m.MAVLink_set_attitude_target_message(0, 1, 1, mask, q, 0, 0, 0, thrust)
@@ -267,6 +358,8 @@ def _has_reason(found: list[str], words) -> bool:
 @pytest.mark.parametrize("use_int", [False, True], ids=["COMMAND_LONG", "COMMAND_INT"])
 @pytest.mark.parametrize("case", COMMAND_CASES, ids=str)
 def test_bad_command_gets_its_result_and_reason_and_changes_nothing(benches, case, use_int):
+    if use_int and case.long_only:
+        pytest.skip("COMMAND_LONG only")
     b = benches(case.state)
     before = _full_snapshot(b)
     ack, found = b.command(*case.args, use_int=use_int)
@@ -290,8 +383,12 @@ def test_bad_setpoint_or_parameter_is_refused_with_its_reason_and_changes_nothin
     found = texts(out)
     assert _has_reason(found, case.words), found
     assert _full_snapshot(b) == before
-    assert not [x for x in out if x.get_type() == "COMMAND_ACK"]
-    if case.kind in ("pos", "att"):
+    acks = [x for x in out if x.get_type() == "COMMAND_ACK"]
+    if case.kind == "mode":
+        assert [(x.command, x.result) for x in acks] == [(m.MAVLINK_MSG_ID_SET_MODE, case.result)]
+    else:
+        assert not acks
+    if case.kind in ("pos", "gpos", "att"):
         assert b.fw.handler.refused_setpoints == refused0 + 1
     if case.kind == "param":
         name = case.args[0]
@@ -313,12 +410,15 @@ def test_the_catalogue_covers_every_input_the_firmware_acts_on(benches):
                                                                "PARAM_REQUEST_READ", "PING", "MISSION_REQUEST_LIST",
                                                                "FILE_TRANSFER_PROTOCOL"}
     covered = {"COMMAND_LONG", "COMMAND_INT"} | {{"pos": "SET_POSITION_TARGET_LOCAL_NED",
+                                                  "gpos": "SET_POSITION_TARGET_GLOBAL_INT",
                                                   "att": "SET_ATTITUDE_TARGET", "deform": "PRUNEFC_DEFORM_SETPOINT",
-                                                  "param": "PARAM_SET"}[c.kind] for c in SETPOINT_CASES}
+                                                  "param": "PARAM_SET", "mode": "SET_MODE"}[c.kind]
+                                                 for c in SETPOINT_CASES}
     assert acted_on == covered
     cmds = {c.args[0] for c in COMMAND_CASES}
     assert {m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND, m.MAV_CMD_PRUNEFC_DEFORM,
-            m.MAV_CMD_PRUNEFC_SET_CONTROLLER, m.MAV_CMD_REQUEST_MESSAGE, m.MAV_CMD_SET_MESSAGE_INTERVAL} <= cmds
+            m.MAV_CMD_PRUNEFC_SET_CONTROLLER, m.MAV_CMD_REQUEST_MESSAGE, m.MAV_CMD_SET_MESSAGE_INTERVAL,
+            m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_DO_REPOSITION} <= cmds
     assert len(COMMAND_CASES) * 2 + len(SETPOINT_CASES) >= 240
 
 

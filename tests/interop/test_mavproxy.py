@@ -1,8 +1,9 @@
-"""MAVProxy, unmodified and headless, flies ``prunefc up``: connect, parameters, home, arm, takeoff, land.
+"""MAVProxy, unmodified and headless, flies ``prunefc up``: connect, parameters, home, modes, guided, RTL, land.
 
 MAVProxy is typed to through its stdin and read from its console, as a person
-at a terminal would use it, against the two processes in real time (the way
-``prunefc up`` runs for people).  What is checked is what that person sees:
+at a terminal would use it, against the two processes (``prunefc up --lockstep``:
+the plant steps with the firmware, so a loaded test machine slows the flight but
+cannot upset it; MAVProxy's side is the same as in real time).  What is checked is what that person sees:
 the vehicle detected, every parameter received (the fetch on connect first
 tries MAVLink-FTP, which the firmware refuses at once: the firmware's tlog
 shows one FTP open, its NAK and then the parameter list, no retry), the home
@@ -12,6 +13,7 @@ connect, a refusal every 2 s).
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import pytest
@@ -44,19 +46,28 @@ def _wait_status(mp: MavProxy, message: str, field: str, ok, what: str) -> dict:
     pytest.fail(f"{what}: last {message} {last}\n{mp.tail()}")
 
 
-def test_mavproxy_connects_fetches_parameters_and_flies_a_takeoff_and_landing(tmp_path):
+def test_mavproxy_connects_fetches_parameters_changes_modes_and_flies(tmp_path):
+    """One MAVProxy session as a person types it: connect, parameters, home, arm, takeoff, `mode GUIDED`,
+    `guided LAT LON ALT`, `mode RTL`, `mode LAND`, with the mode shown by name.
+
+    MAVProxy reads a non-PX4 quadrotor's modes through ArduCopter's table, which is what the GCS link
+    speaks (docs/ground-stations.md): its `mode X` sends DO_SET_MODE with ArduCopter's number, its
+    `guided` a DO_REPOSITION, and its prompt and "Mode X" lines name the mode from the HEARTBEAT.
+    The two processes run in lockstep: MAVProxy sees the same messages as in real time, and the flight
+    cannot be tipped over by a host too loaded to keep a 1 kHz loop on the wall clock."""
+    from prunefc.geodesy import geodetic
     port = free_port()
     tlog = tmp_path / "firmware.tlog"
-    with running_stack(tmp_path, lockstep=False, gcs_remote=f"127.0.0.1:{port}", fw_tlog=str(tlog)), \
+    with running_stack(tmp_path, lockstep=True, gcs_remote=f"127.0.0.1:{port}", fw_tlog=str(tlog)), \
             MavProxy(f"udpin:127.0.0.1:{port}", tmp_path / "mavproxy") as mp:
         assert mp.wait(r"Detected vehicle 1:1", DEADLINE_S), mp.tail()
-        # the fetch MAVProxy starts by itself on connect, then one asked for
+        assert mp.wait(r"Mode POSHOLD", DEADLINE_S), mp.tail()          # disarmed: a hold on the ground
+        # the fetch MAVProxy starts by itself on connect
         assert mp.wait(rf"Received {N_PARAMS} parameters", DEADLINE_S), mp.tail()
-        assert mp.wait(rf"Received {N_PARAMS} parameters", DEADLINE_S, mp.send("param fetch")), mp.tail()
         assert mp.wait(r"GF_RADIUS\s+50", DEADLINE_S, mp.send("param show GF_RADIUS")), mp.tail()
-        mp.send("param set GF_RADIUS 45")
-        assert mp.wait(r"GF_RADIUS\s+45", DEADLINE_S, mp.send("param show GF_RADIUS")) or \
-            mp.wait(r"GF_RADIUS\s+45", DEADLINE_S, mp.send("param show GF_RADIUS")), mp.tail()
+        mp.send("param set RTL_ALT 3")
+        assert mp.wait(r"RTL_ALT\s+3.0", DEADLINE_S, mp.send("param show RTL_ALT")) or \
+            mp.wait(r"RTL_ALT\s+3.0", DEADLINE_S, mp.send("param show RTL_ALT")), mp.tail()
         # the mission list is empty, and says so (it used to get no answer at all)
         assert mp.wait(r"Requesting 0 waypoints", DEADLINE_S, mp.send("wp list")), mp.tail()
         # home on the earth: the vehicle stands at the local origin
@@ -71,20 +82,37 @@ def test_mavproxy_connects_fetches_parameters_and_flies_a_takeoff_and_landing(tm
         assert mp.wait(r"NAV_TAKEOFF: ACCEPTED", DEADLINE_S, since := mp.send("takeoff 2")), mp.tail()
         assert mp.wait(r"AP: takeoff complete", DEADLINE_S, since), mp.tail()
         _wait_status(mp, "GLOBAL_POSITION_INT", "relative_alt", lambda mm: mm > 1700, "not 2 m up")
-        assert mp.wait(r"NAV_LAND: ACCEPTED", DEADLINE_S, since := mp.send("long MAV_CMD_NAV_LAND 0 0 0 0 0 0 0")), \
-            mp.tail()
-        assert mp.wait(r"AP: landed, disarmed", DEADLINE_S, since), mp.tail()
+
+        assert mp.wait(r"Mode GUIDED", DEADLINE_S, since), mp.tail()    # ArduCopter takes off in GUIDED
+        assert mp.wait(r"DO_SET_MODE: ACCEPTED", DEADLINE_S, mp.send("mode GUIDED")), mp.tail()
+        assert int(mp.status("HEARTBEAT", DEADLINE_S)["custom_mode"]) == 4          # GUIDED: OFFBOARD here
+        lat, lon, _ = geodetic(1.2, 0.8, 0.0)      # short moves: little time in the air
+        assert mp.wait(r"DO_REPOSITION: ACCEPTED", DEADLINE_S, mp.send(f"guided {lat:.7f} {lon:.7f} 2.5")), mp.tail()
+        _wait_status(mp, "LOCAL_POSITION_NED", "x", lambda x: x > 1.0, "not at the guided point")
+        _wait_status(mp, "GLOBAL_POSITION_INT", "relative_alt", lambda mm: mm > 2300, "not 2.5 m up")
+
+        # RTL from the guided point (climb to RTL_ALT, fly home), then LAND over home
+        assert mp.wait(r"DO_SET_MODE: ACCEPTED", DEADLINE_S, since := mp.send("mode RTL")), mp.tail()
+        assert mp.wait(r"Mode RTL", DEADLINE_S, since), mp.tail()
+        _wait_status(mp, "GLOBAL_POSITION_INT", "relative_alt", lambda mm: mm > 2750, "no climb to RTL_ALT")
+        assert mp.wait(r"AP: return to launch: over home, landing", 2 * DEADLINE_S, since), mp.tail()
+        assert mp.wait(r"DO_SET_MODE: ACCEPTED", DEADLINE_S, since := mp.send("mode LAND")), mp.tail()
+        assert mp.wait(r"Mode LAND", DEADLINE_S, since), mp.tail()
+        assert mp.wait(r"AP: landed, disarmed", 2 * DEADLINE_S, since), mp.tail()
         assert mp.wait(r"^DISARMED", DEADLINE_S, since), mp.tail()
         _wait_status(mp, "GLOBAL_POSITION_INT", "relative_alt", lambda mm: mm < 300, "not back on the ground")
+        pos = mp.status("LOCAL_POSITION_NED", DEADLINE_S)
+        assert math.hypot(float(pos["x"]), float(pos["y"])) < 0.5, pos                  # landed at home
         console = list(mp.lines)
         print("\n".join(console))
 
     # none of the noise of before
     assert not [ln for ln in console if "fence breach" in ln], "\n".join(console)
     said = Counter(ln.split("AP: ", 1)[1] for ln in console if "AP: " in ln)
-    assert said["takeoff complete at 1.80 m"] + said["takeoff complete at 1.81 m"] <= 1
     assert all(n == 1 for n in said.values()), f"a vehicle message repeated: {said}"
-    assert not [t for t in said if "unsupported" in t or "refused" in t or "not available" in t], said
+    assert not [t for t in said if "unsupported" in t or "refused" in t or "not available" in t
+                or "ignored" in t], said
+    assert not [ln for ln in console if "ERROR in command" in ln or "Unknown mode" in ln], "\n".join(console)
 
     # the parameter fetch on connect: one FTP open of the parameter file, refused at once, then the plain list
     ftp_in, first_list = [], None

@@ -26,6 +26,7 @@ from support.stack import needs_firmware, running_stack
 
 from gcs import GcsError, Vehicle
 from gcs.sim import SimControl
+from prunefc.conventions import MODE_ATTITUDE, mode_of_custom_mode
 
 pytestmark = [pytest.mark.processes, needs_firmware]
 
@@ -143,7 +144,7 @@ def test_refusals_answer_right_and_change_nothing(tmp_path):
         assert any("rejected" in s or "non-finite" in s for s in v.statustexts_since(t0)), "STATUSTEXT names it"
         with pytest.raises(GcsError, match="attitude refused"):
             v.attitude(float("nan"), 0.0, 0.0)
-        assert v.latest["HEARTBEAT"].custom_mode != 3, "still not in attitude mode"
+        assert mode_of_custom_mode(v.latest["HEARTBEAT"].custom_mode) != MODE_ATTITUDE, "still not in attitude mode"
         v.sleep(0.5)
         assert snapshot() == before, "no refusal changed the vehicle's state"
         pos = v.position()
