@@ -1,4 +1,4 @@
-# distutils: sources = cext/src/trig.c cext/src/fal_fhan.c cext/src/td.c cext/src/eso.c cext/src/nlsef.c cext/src/virtual.c cext/src/alloc.c cext/src/tick.c cext/src/qmath_q.c cext/src/fal_fhan_q.c cext/src/td_q.c cext/src/eso_q.c cext/src/nlsef_q.c cext/src/virtual_q.c cext/src/alloc_q.c cext/src/tick_q.c cext/src/qconv.c cext/src/est_common.c cext/src/est_ekf.c cext/src/est_cf.c
+# distutils: sources = cext/src/trig.c cext/src/fal_fhan.c cext/src/td.c cext/src/eso.c cext/src/nlsef.c cext/src/virtual.c cext/src/alloc.c cext/src/tick.c cext/src/qmath_q.c cext/src/fal_fhan_q.c cext/src/td_q.c cext/src/eso_q.c cext/src/nlsef_q.c cext/src/virtual_q.c cext/src/alloc_q.c cext/src/tick_q.c cext/src/qconv.c cext/src/est_common.c cext/src/est_ekf.c cext/src/est_cf.c cext/src/base_common.c cext/src/base_pid.c cext/src/base_lqr.c
 # distutils: include_dirs = cext/include
 """Cython layer over the C control kernels: what the firmware runs (float32 and fixed point).
 
@@ -9,11 +9,15 @@ objects (outputs are views onto the C output struct).  ``paper_params`` and the
 numbers are the header's own.  ``wrench_map``, ``alloc_invert`` and
 ``alloc_saturate`` are the tick's allocation kernels for the PID and LQR
 baselines (firmware_py.alloc), so that they allocate exactly as the tick does.
+``PidKernel`` and ``LqrKernel`` are the PID and LQR baselines as float32 C kernels
+(cext/include/pfc_base.h), with the ADRC tick's inputs, outputs and allocation.
 ``Estimator`` is the onboard state estimator (cext/include/pfc_est.h: EKF or
 complementary filter), in the same style: caller-owned structs in numpy
 buffers, one C call per tick (docs/estimator.md).
 The single-kernel entry points the tests probe the C with are in ``cext._probes``.
 """
+import math
+
 import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport uint32_t, uint64_t
@@ -29,6 +33,11 @@ from cext.pfc_q cimport (
     pfc_params_q_t, pfc_params_to_q, pfc_state_q_size, pfc_state_q_t, pfc_tick_q,
 )
 
+from cext.pfc_base cimport (
+    PFC_BASE_MODEL_NFIELDS, PFC_LQR_NFIELDS, PFC_LQR_NU, PFC_LQR_NX, PFC_PID_NFIELDS, pfc_lqr_params_changed,
+    pfc_lqr_params_t, pfc_lqr_reset, pfc_lqr_state_size, pfc_lqr_state_t, pfc_lqr_tick, pfc_pid_params_t,
+    pfc_pid_reset, pfc_pid_state_size, pfc_pid_state_t, pfc_pid_tick,
+)
 from cext.pfc_est cimport (
     PFC_EST_ACCEL_ERROR, PFC_EST_ALIGNED, PFC_EST_ATTITUDE, PFC_EST_BAD_INPUT, PFC_EST_CF_ACTIVE,
     PFC_EST_DIVERGED, PFC_EST_GPS_GLITCH, PFC_EST_GPS_TIMEOUT, PFC_EST_HGT_REJECT, PFC_EST_HIST_DIV,
@@ -581,3 +590,301 @@ cdef class Estimator:
         """m: the tracked baro offset (baro_alt minus the estimated height)."""
         def __get__(self):
             return self._s.baro_off
+
+
+# ---------------------------------------------------------------- the baselines as float32 kernels
+#: pfc_base_model_t fields: the model both baselines fly on and allocate with (cext/include/pfc_base.h)
+BASE_MODEL_FIELDS = ("dt", "mass", "g", "ixx", "iyy", "izz", "kf", "km", "speed_min", "speed_max",
+                     "lever_ref", "guard_min")
+#: pfc_pid_params_t fields after the model
+PID_FIELDS = ("xy_p", "z_p", "vxy_p", "vxy_i", "vz_p", "vz_i", "vel_max", "acc_imax", "att_p", "yaw_p",
+              "rate_p", "rate_i", "rate_d", "yrate_p", "yrate_i", "rate_max", "aacc_imax", "tan_tilt_max",
+              "min_up_acc")
+PID_PARAM_NAMES = BASE_MODEL_FIELDS + PID_FIELDS
+PID_PARAM_INDEX = {n: i for i, n in enumerate(PID_PARAM_NAMES)}
+#: parameter-table row -> pfc_pid_params_t field (firmware_py/params.py PID_DEFAULTS)
+PID_TABLE_FIELDS = {"PID_XY_P": "xy_p", "PID_Z_P": "z_p", "PID_VXY_P": "vxy_p", "PID_VXY_I": "vxy_i",
+                    "PID_VZ_P": "vz_p", "PID_VZ_I": "vz_i", "PID_VEL_MAX": "vel_max",
+                    "PID_ACC_IMAX": "acc_imax", "PID_ATT_P": "att_p", "PID_YAW_P": "yaw_p",
+                    "PID_RATE_P": "rate_p", "PID_RATE_I": "rate_i", "PID_RATE_D": "rate_d",
+                    "PID_YRATE_P": "yrate_p", "PID_YRATE_I": "yrate_i", "PID_RATE_MAX": "rate_max",
+                    "PID_AACC_IMAX": "aacc_imax"}
+#: eq. 30's floor of upward specific force in the PID (firmware_py.pid.thrust_and_attitude's default)
+PID_MIN_UP_ACC = 0.5
+#: FC_TILT_MAX when the values carry none (CascadedPID's default, 30 deg)
+PID_TILT_MAX_DEFAULT = math.radians(30.0)
+#: the LQR's floor of cos(roll) cos(pitch) in its hover thrust (firmware_py.lqr.HoverLQR.update)
+LQR_TILT_COS_MIN = 0.5
+LQR_NX = PFC_LQR_NX
+LQR_NU = PFC_LQR_NU
+
+assert len(BASE_MODEL_FIELDS) == PFC_BASE_MODEL_NFIELDS
+assert len(PID_PARAM_NAMES) == PFC_PID_NFIELDS and sizeof(pfc_pid_params_t) == 4 * PFC_PID_NFIELDS
+assert sizeof(pfc_lqr_params_t) == 4 * PFC_LQR_NFIELDS
+PID_STATE_SIZE = pfc_pid_state_size()
+LQR_STATE_SIZE = pfc_lqr_state_size()
+
+
+def _wrap_pi(double a):
+    """An angle outside [-pi, pi) wrapped into it (numpy baselines' formula); inside, unchanged.
+
+    The kernels wrap the yaw error with pfc_wrap_pi, valid for |x| < 3 pi, so the host
+    brings setpoints into range once, when they are set, instead of every tick."""
+    if -math.pi <= a < math.pi:
+        return a
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _model_words(model):
+    """The pfc_base_model_t words from a mapping: BASE_MODEL_FIELDS, with ``inertia`` (3)
+    accepted for ixx/iyy/izz and ``guard_min`` defaulting to the ADRC's 0.006."""
+    m = dict(model)
+    if "inertia" in m:
+        m["ixx"], m["iyy"], m["izz"] = (float(v) for v in m.pop("inertia"))
+    m.setdefault("guard_min", 0.006)
+    m.setdefault("dt", 0.001)
+    missing = [f for f in BASE_MODEL_FIELDS if f not in m]
+    if missing:
+        raise ValueError(f"model needs {missing}")
+    return np.array([m[f] for f in BASE_MODEL_FIELDS], dtype=np.float32)
+
+
+cdef class _BaselineKernel:
+    """What both baseline kernels share: the ADRC tick's input and output structs in numpy
+    buffers, setpoints, arming, and the output views (``rotor_cmd``, ``wrench``,
+    ``wrench_achieved``, ``att_ref``, ``euler``: overwritten every tick)."""
+    cdef pfc_input_t *_in
+    cdef pfc_output_t *_out
+    cdef readonly object params, state_buffer, input_buffer, output_buffer
+    cdef readonly object rotor_cmd, wrench, wrench_achieved, att_ref, euler
+
+    def _init_buffers(self, int nparams, int state_size):
+        self.params = np.zeros(nparams, dtype=np.float32)
+        self.state_buffer = np.zeros((state_size + 3) // 4, dtype=np.float32)
+        self.input_buffer = np.zeros(INPUT_NFLOATS, dtype=np.float32)
+        self.output_buffer = np.zeros(OUTPUT_NFLOATS, dtype=np.float32)
+        cdef float[::1] iv = self.input_buffer
+        cdef float[::1] ov = self.output_buffer
+        self._in = <pfc_input_t *> &iv[0]
+        self._out = <pfc_output_t *> &ov[0]
+        ob = self.output_buffer
+        self.rotor_cmd = ob[0:4]
+        self.wrench = ob[4:8]
+        self.wrench_achieved = ob[8:12]
+        self.att_ref = ob[12:15]
+        self.euler = ob[15:18]
+        self._in.quat[0] = 1.0
+
+    def set_model(self, model):
+        """The model (mapping of BASE_MODEL_FIELDS, or ``inertia`` for ixx/iyy/izz): mass, inertia,
+        gravity the law uses; kf, km, speed limits, lever_ref, guard_min of the allocation."""
+        self.params[0:PFC_BASE_MODEL_NFIELDS] = _model_words(model)
+        self._model_changed()
+
+    def _model_changed(self):
+        pass
+
+    def set_position_target(self, double x, double y, double z, double yaw):
+        """Position mode: NED position and yaw (rad; wrapped to [-pi, pi))."""
+        self._in.mode = PFC_MODE_POSITION
+        self._in.sp[0] = x; self._in.sp[1] = y; self._in.sp[2] = z; self._in.sp[3] = _wrap_pi(yaw)
+
+    def set_attitude_target(self, double roll, double pitch, double yaw, double thrust_n):
+        """Attitude mode: Euler references (rad; yaw wrapped to [-pi, pi)) and total thrust (N)."""
+        self._in.mode = PFC_MODE_ATTITUDE
+        self._in.sp[0] = roll; self._in.sp[1] = pitch; self._in.sp[2] = _wrap_pi(yaw); self._in.sp[3] = thrust_n
+
+    def set_armed(self, bint armed):
+        """Disarmed ticks command speed_min and hold the integrators at zero."""
+        self._in.armed = 1 if armed else 0
+
+    property armed:
+        def __get__(self):
+            return bool(self._in.armed)
+
+    property flags:
+        def __get__(self):
+            return self._out.flags
+
+    property guard:
+        def __get__(self):
+            return self._out.guard
+
+    cdef uint32_t _run(self):
+        return 0
+
+    def tick(self, const float[::1] pos, const float[::1] vel, const float[::1] quat,
+             const float[::1] omega, const float[::1] arm_len, const float[::1] fold):
+        """One control tick from float32 measurements (as ``AdrcController.tick``); returns the flag bits."""
+        cdef int i
+        cdef pfc_input_t *inp = self._in
+        for i in range(3):
+            inp.pos[i] = pos[i]; inp.vel[i] = vel[i]; inp.omega[i] = omega[i]
+        for i in range(4):
+            inp.quat[i] = quat[i]; inp.arm_len[i] = arm_len[i]; inp.fold[i] = fold[i]
+        return self._run()
+
+    def tick_packed(self, const float[::1] meas):
+        """One tick from a packed float32 vector [pos3, vel3, quat4, omega3, len4, fold4] (21)."""
+        cdef int i
+        cdef float *dst = <float *> self._in
+        for i in range(21):
+            dst[i] = meas[i]
+        return self._run()
+
+    def run_trace(self, const float[:, ::1] meas, const float[:, ::1] sp, const int[::1] mode,
+                  const int[::1] armed, float[:, ::1] rotor_out, unsigned int[::1] flags_out,
+                  float[:, ::1] wrench_out=None):
+        """Replay a recorded trace in C, one tick per row, as ``AdrcController.run_trace``
+        (setpoints taken as given: yaw within [-pi, pi)); optionally the requested wrench per row."""
+        cdef Py_ssize_t k
+        cdef int i
+        cdef float *dst = <float *> self._in
+        for k in range(meas.shape[0]):
+            for i in range(21):
+                dst[i] = meas[k, i]
+            for i in range(4):
+                self._in.sp[i] = sp[k, i]
+            self._in.mode = mode[k]
+            self._in.armed = armed[k]
+            flags_out[k] = self._run()
+            for i in range(4):
+                rotor_out[k, i] = self._out.rotor_cmd[i]
+                if wrench_out is not None:
+                    wrench_out[k, i] = self._out.U[i]
+
+
+cdef class PidKernel(_BaselineKernel):
+    """The cascaded PID baseline (firmware_py.pid.CascadedPID) as the float32 C tick ``pfc_pid_tick``.
+
+    ``PidKernel(model, values=None)``: ``model`` as :meth:`set_model`; ``values`` the
+    parameter table (its ``PID_*`` rows and ``FC_TILT_MAX``), as :meth:`set_params`.
+    ``vel_int`` and ``rate_int`` are views onto the integrators.
+    """
+    cdef pfc_pid_params_t *_p
+    cdef pfc_pid_state_t *_s
+    cdef readonly object vel_int, rate_int
+
+    def __init__(self, model, values=None):
+        self._init_buffers(PFC_PID_NFIELDS, PID_STATE_SIZE)
+        cdef float[::1] pv = self.params
+        cdef float[::1] sv = self.state_buffer
+        self._p = <pfc_pid_params_t *> &pv[0]
+        self._s = <pfc_pid_state_t *> &sv[0]
+        self.vel_int = self.state_buffer[0:3]
+        self.rate_int = self.state_buffer[3:6]
+        self.params[PID_PARAM_INDEX["min_up_acc"]] = PID_MIN_UP_ACC
+        self.params[PID_PARAM_INDEX["tan_tilt_max"]] = math.tan(PID_TILT_MAX_DEFAULT)
+        self.set_model(model)
+        if values is not None:
+            self.set_params(values)
+        self.reset()
+
+    def set_params(self, values):
+        """Take the ``PID_*`` rows (and ``FC_TILT_MAX``) of a parameter mapping; rows it lacks keep
+        their value.  tan(FC_TILT_MAX) is computed here, once, not in the tick.  The integrators
+        are kept, as CascadedPID.set_gains keeps them."""
+        for name, field in PID_TABLE_FIELDS.items():
+            if name in values:
+                self.params[PID_PARAM_INDEX[field]] = float(values[name])
+        if "FC_TILT_MAX" in values:
+            self.params[PID_PARAM_INDEX["tan_tilt_max"]] = math.tan(float(values["FC_TILT_MAX"]))
+
+    def get_param(self, str name):
+        """Current value of one field of pfc_pid_params_t (PID_PARAM_NAMES)."""
+        return float(self.params[PID_PARAM_INDEX[name]])
+
+    def reset(self):
+        """pfc_pid_reset: integrators, D memory and last flags zeroed, allocation at the nominal map."""
+        pfc_pid_reset(self._s, self._p)
+
+    property prev_flags:
+        """The flags the next tick's anti-windup reads (the last tick's output); settable, for tests
+        and for a host that restores a saved state."""
+        def __get__(self):
+            return self._s.prev_flags
+        def __set__(self, uint32_t value):
+            self._s.prev_flags = value
+
+    cdef uint32_t _run(self):
+        return pfc_pid_tick(self._s, self._p, self._in, self._out)
+
+
+cdef class LqrKernel(_BaselineKernel):
+    """The hover LQR with integral action (firmware_py.lqr.HoverLQR) as the float32 C tick ``pfc_lqr_tick``.
+
+    ``LqrKernel(model, design=None)``: ``model`` as :meth:`set_model`; ``design`` the gains
+    solved on the host, as :meth:`set_params`.  ``pos_int`` is a view onto the integrals.
+    """
+    cdef pfc_lqr_params_t *_p
+    cdef pfc_lqr_state_t *_s
+    cdef readonly object pos_int, K, K_i
+
+    def __init__(self, model, design=None):
+        self._init_buffers(PFC_LQR_NFIELDS, LQR_STATE_SIZE)
+        cdef float[::1] pv = self.params
+        cdef float[::1] sv = self.state_buffer
+        self._p = <pfc_lqr_params_t *> &pv[0]
+        self._s = <pfc_lqr_state_t *> &sv[0]
+        self.pos_int = self.state_buffer[0:3]
+        base = PFC_BASE_MODEL_NFIELDS
+        self.K = self.params[base:base + 48].reshape(PFC_LQR_NU, PFC_LQR_NX)
+        self.K_i = self.params[base + 48:base + 60].reshape(PFC_LQR_NU, 3)
+        self._p.pos_err_max = np.inf
+        self._p.tilt_cos_min = LQR_TILT_COS_MIN
+        self.set_model(model)
+        if design is not None:
+            self.set_params(design)
+        self.reset()
+
+    def _model_changed(self):
+        m = self.params[0:PFC_BASE_MODEL_NFIELDS]
+        # the operating point m g as the numpy regulator forms it (float64 product, then rounded)
+        self._p.thrust_hover = float(m[1]) * float(m[2])
+
+    def set_params(self, design):
+        """The regulator solved on the host: a ``firmware_py.lqr.HoverLQR`` after ``set_gains`` (its
+        ``k`` 4x12, ``k_i`` 4x3, ``pos_int_max`` 3, ``pos_err_max``) or a mapping with those keys.
+
+        The Riccati solution is a host job at parameter change (scipy), as an MCU port would
+        precompute it; the integrals are kept and re-clamped to the new limits (HoverLQR.set_gains)."""
+        get = design.__getitem__ if hasattr(design, "keys") else lambda key: getattr(design, key)
+        k = np.asarray(get("k"), dtype=np.float64)
+        k_i = np.asarray(get("k_i"), dtype=np.float64)
+        if k.shape != (PFC_LQR_NU, PFC_LQR_NX) or k_i.shape != (PFC_LQR_NU, 3):
+            raise ValueError("design needs k (4 x 12) and k_i (4 x 3)")
+        self.K[:] = k
+        self.K_i[:] = k_i
+        lim = np.asarray(get("pos_int_max"), dtype=np.float64).reshape(3)
+        cdef int i
+        for i in range(3):
+            self._p.pos_int_max[i] = lim[i]
+        self._p.pos_err_max = float(get("pos_err_max"))
+        pfc_lqr_params_changed(self._s, self._p)
+
+    property pos_int_max:
+        def __get__(self):
+            return np.array([self._p.pos_int_max[0], self._p.pos_int_max[1], self._p.pos_int_max[2]])
+
+    property pos_err_max:
+        def __get__(self):
+            return self._p.pos_err_max
+
+    property thrust_hover:
+        def __get__(self):
+            return self._p.thrust_hover
+
+    def reset(self):
+        """pfc_lqr_reset: integrals and last flags zeroed, allocation at the nominal map."""
+        pfc_lqr_reset(self._s, self._p)
+
+    property prev_flags:
+        """The flags the next tick's anti-windup reads (the last tick's output); settable, for tests
+        and for a host that restores a saved state."""
+        def __get__(self):
+            return self._s.prev_flags
+        def __set__(self, uint32_t value):
+            self._s.prev_flags = value
+
+    cdef uint32_t _run(self):
+        return pfc_lqr_tick(self._s, self._p, self._in, self._out)

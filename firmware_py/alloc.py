@@ -1,5 +1,9 @@
 """Allocation for the numpy baselines: wrench -> rotor speeds through the ADRC's own allocation.
 
+The firmware flies the baselines' C kernels (cext/include/pfc_base.h), which allocate
+inside their tick; this module serves the numpy baselines, their float64 oracle in the
+tests (tests/cext/test_baselines.py).
+
 The ADRC allocates inside the C tick (cext ``pfc_alloc_invert`` +
 ``pfc_alloc_saturate``, docs/kernels.md).  The PID and LQR baselines produce a
 wrench in Python and must see the *same* allocation and saturation priority

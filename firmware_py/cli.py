@@ -16,6 +16,13 @@ def _hostport(text: str) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(f"bad port in {text!r}") from None
 
 
+def _kernels(text: str) -> str:
+    from .kernel_backends import is_backend_name
+    if text in ("float32", "fixed") or is_backend_name(text):
+        return text
+    raise argparse.ArgumentTypeError(f"expected float32, fixed or PREFIX:ARG (mcu:stm32f405), got {text!r}")
+
+
 def _remote(text: str) -> tuple[str, int] | None:
     if text.lower() in ("none", "off", ""):
         return None
@@ -47,8 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--airframe", default="paper", help="airframe name or .toml path (default paper)")
     ap.add_argument("--controller", choices=("adrc", "pid", "lqr"), default=None,
                     help="control law (default: FC_CONTROLLER of the parameter store, adrc if none)")
-    ap.add_argument("--kernels", choices=("float32", "fixed"), default=None,
-                    help="ADRC kernel arithmetic (default: FC_KERNELS of the store, float32 if none)")
+    ap.add_argument("--kernels", type=_kernels, default=None, metavar="KERNELS",
+                    help="ADRC kernel arithmetic, float32 or fixed (default: FC_KERNELS of the store, float32 "
+                         "if none), or a kernel backend's name: mcu:TARGET flies the cross-built image in the "
+                         "emulated microcontroller (docs/pil.md; start the firmware through `prunefc firmware`, "
+                         "which registers that backend)")
     ap.add_argument("--state-source", choices=("estimated", "truth"), default="estimated",
                     help="fly on the onboard estimate from the sensors (default) or on the plant's true state "
                          "(the comparison mode)")
@@ -96,12 +106,32 @@ def config_from_args(args: argparse.Namespace):
     return FirmwareConfig(hil_host=args.hil[0], hil_port=args.hil[1], lockstep=args.lockstep,
                           gcs_port=args.gcs_port, gcs_remote=args.gcs_remote, api_port=args.api_port,
                           api_remote=args.api_remote, bind_host=args.bind, param_file=args.param_file,
-                          airframe=args.airframe, controller=args.controller, kernels=args.kernels,
+                          airframe=args.airframe, controller=args.controller,
+                          # a backend's kernels are the core's construction option, not FC_KERNELS (main)
+                          kernels=None if _backend_kernels(args) else args.kernels,
                           tlog=args.tlog, tlog_hil=not args.tlog_no_hil, sysid=args.sysid,
                           spin_us=args.spin_us, quiet=args.quiet, signing_key=key,
                           state_source=args.state_source,
                           # the signing timestamp is reserved next to the param store, or else next to the key
                           signing_ts_file=None if args.param_file or not key else args.signing_key + ".sigts")
+
+
+def _backend_kernels(args: argparse.Namespace) -> bool:
+    from .kernel_backends import is_backend_name
+    return bool(args.kernels) and is_backend_name(args.kernels)
+
+
+def _backend_core(args: argparse.Namespace, cfg) -> dict:
+    """``core`` and ``airframe`` for :class:`Firmware` when ``--kernels`` names a backend (the core
+    is built with it; FC_KERNELS then means the backend's arithmetic), else nothing."""
+    if not _backend_kernels(args):
+        return {}
+    from prunefc.airframe import load_airframe
+
+    from .core import FlightCore
+    airframe = load_airframe(cfg.airframe)
+    return {"airframe": airframe,
+            "core": FlightCore(airframe, controller=args.controller or "adrc", kernels=args.kernels)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,7 +145,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from .app import Firmware
     try:
-        fw = Firmware(cfg)
+        backend = _backend_core(args, cfg)
+    except AirframeError as exc:
+        print(f"prunefc firmware: {exc}", file=sys.stderr)
+        return 2
+    except (ImportError, ValueError) as exc:     # a backend nobody registered, its tools missing, a bad target
+        print(f"prunefc firmware: --kernels {args.kernels}: {exc}", file=sys.stderr)
+        return 3
+    try:
+        fw = Firmware(cfg, **backend)
     except AirframeError as exc:
         print(f"prunefc firmware: {exc}", file=sys.stderr)
         return 2

@@ -1,9 +1,12 @@
 """FlightCore: the pure control core of the firmware (no I/O, no clock, no sockets).
 
 It takes one measurement per tick and returns actuator commands, holding all of
-its state in preallocated buffers.  The ADRC runs in the C kernels (cext, one C
-call per tick, float32 or fixed point); the PID and LQR baselines run in numpy
-but go through the same allocation rules and the same interface.
+its state in preallocated buffers.  Every controller runs in the C kernels (cext,
+one C call per tick): the ADRC in float32 or fixed point, the PID and LQR baselines
+in float32 (``cext._kernels.PidKernel`` / ``LqrKernel``, cext/include/pfc_base.h),
+with the ADRC tick's inputs, outputs and allocation.  The LQR's gains are solved on
+the host at parameter change (firmware_py.lqr.HoverLQR), as an MCU port would
+precompute them; firmware_py/pid.py and lqr.py stay the baselines' float64 oracles.
 
 Contract (docs/architecture.md)::
 
@@ -17,6 +20,13 @@ Contract (docs/architecture.md)::
     out = core.tick(time_usec, pos_ned, vel_ned, quat, omega_body, arm_lengths, folds)
     out.rotor_speed_cmd[4], out.arm_length_cmd[4], out.fold_cmd[4], out.flags
     core.eso_state() -> (z1[6], z2[6], z3[6], u[6])
+
+``kernels`` is ``"float32"``, ``"fixed"`` or a kernel backend's ``PREFIX:ARG`` name
+(:mod:`firmware_py.kernel_backends`; ``mcu:stm32f405`` is the processor in the loop, which
+the lab registers): the backend then runs the ADRC tick and the estimator, and
+``core.kernel_backend`` is it.  The baselines have no backend build: under any
+``kernels`` (``fixed``, ``mcu:TARGET``) they fly the host's float32 kernels, with the
+estimator still the backend's (docs/pil.md).
 
 Flying on sensors is ``est = core.estimate(t, sensors)`` then ``core.tick(t,
 est.pos, est.vel, est.quat, est.omega, sensors.enc_lengths, sensors.enc_folds)``;
@@ -32,15 +42,13 @@ from typing import Mapping
 import numpy as np
 
 from prunefc.airframe import Airframe
-from prunefc.attitude import euler_from_quaternion
-from prunefc.conventions import FLAG_DISARMED, SETPOINT_ATTITUDE, SETPOINT_POSITION
+from prunefc.conventions import SETPOINT_ATTITUDE, SETPOINT_POSITION
 from prunefc.geometry import MIN_SINGULAR_VALUE, min_singular_value, wrench_map_for
 
+from . import kernel_backends
 from . import params as P
 from ._adrc import controller_class, param_vector
-from .alloc import Allocator
 from .lqr import HoverLQR
-from .pid import CascadedPID
 
 F32 = np.float32
 
@@ -89,13 +97,21 @@ class FlightCore:
                  params: Mapping[str, float] | str | None = None) -> None:
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
-        if kernels not in KERNELS:
-            raise ValueError(f"kernels must be one of {KERNELS}, got {kernels!r}")
+        # a backend (``mcu:TARGET``: the processor in the loop) flies one of the two builds'
+        # arithmetic in its own kernels; FC_KERNELS keeps meaning that arithmetic (0/1)
+        self._backend = None
+        if kernel_backends.is_backend_name(kernels):
+            self._backend = kernel_backends.resolve(kernels)
+            arithmetic = self._backend.arithmetic
+        elif kernels not in KERNELS:
+            raise ValueError(f"kernels must be one of {KERNELS} or PREFIX:TARGET (mcu:stm32f405), got {kernels!r}")
+        else:
+            arithmetic = kernels
         self.airframe = airframe
         self.dt = 0.001
         self._values = _initial_values(params)
         self._values["FC_CONTROLLER"] = float(CONTROLLERS.index(controller))
-        self._values["FC_KERNELS"] = float(KERNELS.index(kernels))
+        self._values["FC_KERNELS"] = float(KERNELS.index(arithmetic))
         self.out = CoreOutput()
         self._armed = False
         self._mode = SETPOINT_POSITION
@@ -103,14 +119,14 @@ class FlightCore:
         self._arm_len_cmd = np.full(4, airframe.arm_length_nominal)
         self._fold_cmd = np.zeros(4)
         self._lever_ref = airframe.arm_length_nominal
-        self._last_flags = 0
-        self._allocator = Allocator(airframe)
         self._kmod = None
         self._adrc = None
-        self._baseline = None
+        self._baseline = None        # cext PidKernel / LqrKernel when a baseline flies
+        self._design = None          # the LQR's host-side design (HoverLQR: K from the Riccati equation)
         self._build_controller()
         from .estimator import OnboardEstimator
-        self.estimator = OnboardEstimator(self._estimator_values())
+        self.estimator = OnboardEstimator(self._estimator_values(),
+                                          None if self._backend is None else self._backend.estimator_class())
         self.out.arm_length_cmd[:] = self._arm_len_cmd
         self.out.fold_cmd[:] = self._fold_cmd
 
@@ -130,13 +146,23 @@ class FlightCore:
 
     @property
     def kernels(self) -> str:
-        """Active ADRC kernel build name."""
+        """Active ADRC kernel build name (a backend's full name, e.g. ``mcu:stm32f405``)."""
+        if self._backend is not None:
+            return self._backend.name
         return KERNELS[int(self._values["FC_KERNELS"])]
+
+    @property
+    def kernel_backend(self):
+        """The kernel backend flying this core (``lab.mcu.pil.Processor`` for ``mcu:TARGET``), or None."""
+        return self._backend
 
     def _build_controller(self) -> None:
         name = self.controller
         if name == "adrc":
-            kmod, cls = controller_class(self.kernels)     # ImportError here leaves everything as it was
+            if self._backend is not None:
+                kmod, cls = self._backend.controller_class()
+            else:
+                kmod, cls = controller_class(self.kernels)     # ImportError here leaves everything as it was
             self._kmod = kmod
             self._adrc = cls(self._adrc_params())
             self._adrc.set_armed(self._armed)
@@ -147,25 +173,46 @@ class FlightCore:
             self.out.att_ref = self._adrc.att_ref
             self._baseline = None
         else:
-            cls = CascadedPID if name == "pid" else HoverLQR
-            self._baseline = cls(self.model_mass(), self.model_inertia(), self.airframe.g, self.dt)
-            self._baseline.set_gains(self._values)
+            # the baselines exist as float32 kernels only, whatever FC_KERNELS or the backend says
+            kmod, _ = controller_class("float32")          # ImportError here leaves everything as it was
+            if name == "pid":
+                baseline = kmod.PidKernel(self._baseline_model(), self._values)
+                design = None
+            else:
+                design = self._lqr_design()
+                baseline = kmod.LqrKernel(self._baseline_model(), design)
+            self._baseline, self._design = baseline, design
+            self._baseline.set_armed(self._armed)
             self._adrc = None
-            self.out.rotor_speed_cmd = np.zeros(4, dtype=F32)
-            self.out.wrench = np.zeros(4, dtype=F32)
-            self.out.att_ref = np.zeros(3, dtype=F32)
+            self._forward_setpoint()
+            # views onto the kernel's output struct, as for the ADRC
+            self.out.rotor_speed_cmd = self._baseline.rotor_cmd
+            self.out.wrench = self._baseline.wrench
+            self.out.att_ref = self._baseline.att_ref
+
+    def _baseline_model(self) -> dict:
+        """The model a baseline kernel flies on and allocates with (pfc_base_model_t)."""
+        af = self.airframe
+        return dict(dt=self.dt, mass=self.model_mass(), g=af.g, inertia=self.model_inertia(), kf=af.kf,
+                    km=af.km, speed_min=af.speed_min, speed_max=af.speed_max, lever_ref=self._lever_ref,
+                    guard_min=0.006)
+
+    def _lqr_design(self) -> HoverLQR:
+        """The LQR's gains for the current model and weights, solved on the host (scipy)."""
+        design = HoverLQR(self.model_mass(), self.model_inertia(), self.airframe.g, self.dt)
+        design.set_gains(self._values)
+        return design
 
     def _adrc_params(self) -> np.ndarray:
         return param_vector(self._kmod, self._values, self.airframe, self.model_mass(), self.model_inertia(),
                             self._lever_ref)
 
     def _forward_setpoint(self) -> None:
-        if self._adrc is None:
-            return
+        target = self._adrc if self._adrc is not None else self._baseline
         if self._mode == SETPOINT_POSITION:
-            self._adrc.set_position_target(*(float(v) for v in self._sp))
+            target.set_position_target(*(float(v) for v in self._sp))
         else:
-            self._adrc.set_attitude_target(*(float(v) for v in self._sp))
+            target.set_attitude_target(*(float(v) for v in self._sp))
 
     def _estimator_values(self) -> dict[str, float]:
         """The parameter values with ``EST_GRAVITY`` 0 resolved to the airframe's gravity (what the
@@ -194,6 +241,14 @@ class FlightCore:
         if P.PARAMS[name].field.startswith("est."):
             self.estimator.set_params(self._estimator_values())
             return True
+        if name == "FC_KERNELS" and self._backend is not None and float(value) != old:
+            # the backend's image is built for one arithmetic (mcu:stm32f103 is the fixed build)
+            self._values[name] = old
+            return False
+        if name == "FC_KERNELS" and self._adrc is None:
+            # a baseline flies the float32 kernels under either arithmetic: nothing to rebuild
+            # (the value takes effect when FC_CONTROLLER selects the ADRC again)
+            return True
         if name in ("FC_CONTROLLER", "FC_KERNELS"):
             if float(value) != old:
                 try:
@@ -202,15 +257,24 @@ class FlightCore:
                     # that build is not available (raised before anything was replaced): keep flying
                     self._values[name] = old
                     return False
-                self._reset_on_next_tick = True
             return True
         if self._adrc is not None:
             self._adrc.set_params(self._adrc_params())
-        else:
-            if name.startswith("FC_MASS") or name.startswith("FC_INERT"):
-                self._build_controller()
-            else:
-                self._baseline.set_gains(self._values)
+            return True
+        # a baseline: in place, between ticks, its integrators kept (as the ADRC keeps its states)
+        model_changed = name in ("FC_MASS_SCALE", "FC_INERT_SCALE")
+        if model_changed:
+            self._baseline.set_model(self._baseline_model())
+        if self.controller == "pid":
+            self._baseline.set_params(self._values)
+        elif model_changed:
+            # K depends on the model and on the weights: re-solved on the host, then copied in
+            # (the integrals are kept, re-clamped to the new limits)
+            self._design = self._lqr_design()
+            self._baseline.set_params(self._design)
+        elif name.startswith("LQR_") or name == "FC_TILT_MAX":
+            self._design.set_gains(self._values)
+            self._baseline.set_params(self._design)
         return True
 
     def params(self) -> dict[str, float]:
@@ -227,18 +291,20 @@ class FlightCore:
         """Arm: the controller states are re-seeded from the next measurement."""
         if not self._armed:
             self._armed = True
-            self._reset_on_next_tick = True
             if self._adrc is not None:
                 self._adrc.reset()          # TD/ESO re-seed from the next measurement
                 self._adrc.set_armed(True)
+            else:
+                self._baseline.reset()      # integrators, D memory, last flags, nominal allocation
+                self._baseline.set_armed(True)
 
     def disarm(self) -> None:
         """Disarm: rotors commanded to zero from the next tick."""
         self._armed = False
         if self._adrc is not None:
             self._adrc.set_armed(False)
-
-    _reset_on_next_tick = True
+        else:
+            self._baseline.set_armed(False)
 
     def set_position_target(self, x: float, y: float, z: float, yaw: float) -> bool:
         """Position target, NED metres, yaw rad. Returns False (ignored) on a non-finite value."""
@@ -365,29 +431,14 @@ class FlightCore:
     def tick(self, time_usec: int, pos_ned, vel_ned, quat, omega_body, arm_lengths, folds) -> CoreOutput:
         """One control step (dt = 1 ms): measurement in (float32 arrays), commands out.
 
-        Disarmed: rotors commanded to zero, controller states held for re-seeding.
+        Disarmed: rotors commanded to the airframe's speed_min (zero on the paper's),
+        controller states held for re-seeding.
         """
         out = self.out
         if self._adrc is not None:
             out.flags = self._adrc.tick(pos_ned, vel_ned, quat, omega_body, arm_lengths, folds)
             return out
-        if not self._armed:
-            out.rotor_speed_cmd[:] = 0.0
-            out.flags = FLAG_DISARMED
-            return out
-        if self._reset_on_next_tick:
-            self._baseline.reset()
-            self._reset_on_next_tick = False
-        euler = euler_from_quaternion(quat)
-        att_sp = tuple(self._sp) if self._mode == SETPOINT_ATTITUDE else None
-        wrench = self._baseline.update(pos_ned, vel_ned, euler, omega_body, self._sp[:3], float(self._sp[3]),
-                                       self._last_flags, attitude_sp=att_sp)
-        speeds, flags, _ = self._allocator.allocate(wrench, arm_lengths, folds)
-        out.rotor_speed_cmd[:] = speeds
-        out.wrench[:] = wrench
-        out.att_ref[:] = self._baseline.att_ref
-        self._last_flags = flags
-        out.flags = flags
+        out.flags = self._baseline.tick(pos_ned, vel_ned, quat, omega_body, arm_lengths, folds)
         return out
 
     def eso_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

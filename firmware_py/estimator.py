@@ -116,10 +116,12 @@ class SensorSample:
 class OnboardEstimator:
     """The C estimator with the firmware's parameters; see the module docstring."""
 
-    def __init__(self, values: Mapping[str, float] | None = None) -> None:
+    def __init__(self, values: Mapping[str, float] | None = None, kernel_class=None) -> None:
+        """``kernel_class``: what builds the C estimator from its parameter vector, default
+        ``cext._kernels.Estimator``; a kernel backend's (firmware_py.kernel_backends) otherwise."""
         k = _module()
         self._k = k
-        self._est = k.Estimator(param_vector(values))
+        self._est = (kernel_class or k.Estimator)(param_vector(values))
         e = self._est
         self.pos, self.vel, self.quat, self.omega = e.pos, e.vel, e.quat, e.omega
         self.gyro_bias, self.accel_bias = e.gyro_bias, e.accel_bias

@@ -1,5 +1,9 @@
 """The LQR baseline of the paper's comparison: a hover LQR with integral action on position (LQI).
 
+The firmware flies its C twin (cext/src/base_lqr.c, ``cext._kernels.LqrKernel``) with the
+gains this class solves on the host (``set_gains``); ``update`` is the kernel's float64
+oracle (tests/cext/test_baselines.py).
+
 The paper names an LQR but gives neither its model nor its weights.  This is
 the standard design (docs/controller.md, "Baselines"): the rigid body linearised
 about level hover with the *nominal* airframe (arms at nominal length, no fold,

@@ -1,5 +1,8 @@
 """The cascaded PID baseline of the paper's comparison (Section 4.2), in numpy float64.
 
+The firmware flies its C twin (cext/src/base_pid.c, ``cext._kernels.PidKernel``); this
+class is that kernel's specification and float64 oracle (tests/cext/test_baselines.py).
+
 The paper's PID was "set by trial and error" and not specified; this is a fair,
 conventional multirotor cascade (docs/controller.md, "Baselines"):
 

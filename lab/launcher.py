@@ -173,7 +173,9 @@ class Stack:
         """The firmware's command line (after the sim is up)."""
         c = self.cfg
         assert self.hil_addr is not None
-        cmd = [sys.executable, "-m", "firmware_py", "--hil", f"{self.hil_addr[0]}:{self.hil_addr[1]}",
+        # a kernels backend (mcu:TARGET) lives in the lab, which registers it: start through `prunefc firmware`
+        entry = ["lab", "firmware"] if any(a.startswith("mcu:") for a in c.fw_args) else ["firmware_py"]
+        cmd = [sys.executable, "-m", *entry, "--hil", f"{self.hil_addr[0]}:{self.hil_addr[1]}",
                "--gcs-port", str(self.gcs_port), "--gcs-remote", c.gcs_remote,
                "--api-port", str(self.api_port), "--api-remote", c.api_remote]
         cmd += ["--lockstep"] if c.lockstep else ["--realtime"]

@@ -79,6 +79,12 @@ class Trajectory:
     kernels: str = "float32"
     state_source: str = "estimated"
     est_status: np.ndarray | None = None   # (N,) estimator status bits (None on the truth source)
+    # processor in the loop (kernels mcu:TARGET): cycles of every tick on the target's clock
+    # (estimator + controller) and the cycles of one control period; None on the host builds
+    mcu_cycles: np.ndarray | None = None
+    mcu_estimator_cycles: np.ndarray | None = None    # (N,) the estimator's share of mcu_cycles
+    mcu_budget_cycles: int | None = None
+    quaternion: np.ndarray | None = None   # (N, 4) the plant's attitude quaternion (w, x, y, z)
 
     def final_position_error(self, target: Sequence[float]) -> float:
         """Euclidean distance of the last recorded position from ``target`` (m)."""
@@ -139,6 +145,13 @@ def apply_event(core, plant, ev: Event):
     raise ValueError(k)
 
 
+def load_kernel_backend(kernels: str) -> None:
+    """Register the lab's kernel backend a kernels name needs before a FlightCore is built:
+    ``mcu:TARGET`` -> :mod:`lab.mcu.pil` (the firmware cannot import it: layers)."""
+    if isinstance(kernels, str) and kernels.startswith("mcu:"):
+        from .mcu import pil  # noqa: F401 - registers the "mcu" prefix with firmware_py.kernel_backends
+
+
 def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "float32",
         schedule: Iterable[Any] | None = None, wind: tuple | None = None, contacts: Iterable[tuple] = (),
         seed: int = 0, record: bool = True, params=None, initial_position: Sequence[float] = (0.0, 0.0, 0.0),
@@ -178,7 +191,10 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
     for c in contacts:
         plant.add_contact(*c)
     if core is None:
+        load_kernel_backend(kernels)
         core = FlightCore(airframe, controller=controller, kernels=kernels, params=params)
+    backend = getattr(core, "kernel_backend", None)
+    ticks_before = len(backend.cycles) if backend is not None else 0
     on_sensors = state_source == "estimated"
     if on_sensors:
         from firmware_py.sensing import SensorInput
@@ -229,6 +245,10 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
         return None
     traj = rec.finish(core)
     traj.events = applied
+    if backend is not None:
+        traj.mcu_cycles = backend.cycles[ticks_before:]
+        traj.mcu_estimator_cycles = backend.estimator_cycles[ticks_before:]
+        traj.mcu_budget_cycles = backend.budget_cycles
     traj.state_source = state_source
     if not on_sensors:
         traj.est_status = None
@@ -243,6 +263,7 @@ class _Recorder:
         z = lambda *s: np.zeros((n,) + s)  # noqa: E731
         self.time = np.zeros(n)
         self.position, self.velocity, self.euler = z(3), z(3), z(3)
+        self.quaternion = z(4)
         self.rotor_speed, self.rotor_cmd = z(4), z(4)
         self.est_position, self.est_velocity, self.est_euler = z(3), z(3), z(3)
         self.est_status = np.zeros(n, dtype=np.int64)
@@ -259,6 +280,7 @@ class _Recorder:
         self.position[k] = plant.position_ned
         self.velocity[k] = plant.velocity_ned
         self.euler[k] = plant.euler
+        self.quaternion[k] = plant.quaternion
         self.rotor_speed[k] = plant.rotor_speeds
         self.rotor_cmd[k] = rotor_cmd
         self.est_position[k] = meas[0]
@@ -282,4 +304,5 @@ class _Recorder:
                           self.arm_lengths, self.fold_angles, self.arm_length_cmd, self.fold_cmd, self.eso_z3,
                           self.dist_force, self.dist_moment, self.setpoint, self.att_ref, self.mode, self.flags,
                           controller=core.controller, kernels=core.kernels, est_status=self.est_status,
-                          est_position=self.est_position, est_velocity=self.est_velocity, est_euler=self.est_euler)
+                          est_position=self.est_position, est_velocity=self.est_velocity, est_euler=self.est_euler,
+                          quaternion=self.quaternion)

@@ -34,6 +34,8 @@ from .transport import TransportUnavailable
 
 CONTROLLERS = ("adrc", "pid", "lqr")
 KERNELS = ("float32", "fixed")
+#: kernels names of the processor in the loop: the cross-built image in the emulated MCU
+MCU_PREFIX = "mcu:"
 TRANSPORTS = ("inprocess", "mavlink")
 
 #: tolerance of the pruning-force recovery: pitch back within this of its reference
@@ -90,6 +92,39 @@ def _finite_or_none(v):
 # hover_thrust and loop_schedule live in lab.schedule (the MAVLink transport flies the same
 # schedule without importing this module); they stay importable from here.
 
+def kernel_choices() -> list[str]:
+    """Every kernels name a run accepts: the host builds and ``mcu:TARGET`` for each bundled profile."""
+    from .mcu.targets import target_names
+    return list(KERNELS) + [MCU_PREFIX + t for t in target_names()]
+
+
+def check_kernels(kernels: str) -> None:
+    """ValueError unless ``kernels`` is a host build or ``mcu:`` a bundled target profile."""
+    if kernels not in KERNELS and kernels not in kernel_choices():
+        raise ValueError(f"kernels must be one of {kernel_choices()}, got {kernels!r}")
+
+
+def mcu_metrics(traj) -> dict[str, float | None]:
+    """The processor-in-the-loop figures of a run flown with ``mcu:TARGET`` kernels (empty otherwise):
+    the worst, 99th-percentile and mean cycles per tick (estimator + controller) on the target's
+    clock, and the largest share of the control period one tick used."""
+    cycles = getattr(traj, "mcu_cycles", None)
+    if cycles is None or len(cycles) == 0:
+        return {}
+    c = np.asarray(cycles, dtype=np.int64)
+    return {"mcu_cycles_per_tick_max": float(c.max()), "mcu_cycles_per_tick_p99": float(np.percentile(c, 99)),
+            "mcu_cycles_per_tick_mean": float(c.mean()),
+            "mcu_load_max": float(c.max()) / float(traj.mcu_budget_cycles)}
+
+
+def mcu_deadline_misses(traj) -> int:
+    """Ticks whose cycles exceed the target's control period (0 without the processor in the loop)."""
+    cycles = getattr(traj, "mcu_cycles", None)
+    if cycles is None:
+        return 0
+    return int(np.count_nonzero(np.asarray(cycles) > traj.mcu_budget_cycles))
+
+
 def duration_of(scn: Scenario, quick: bool) -> float:
     """Run length: the scenario's ``quick_duration_s`` under ``--quick``, else ``duration_s``."""
     return scn.quick_duration_s if quick else scn.duration_s
@@ -99,21 +134,27 @@ def duration_of(scn: Scenario, quick: bool) -> float:
 def run_scenario(scenario: Scenario | str, controller: str | None = None, kernels: str = "float32",
                  transport: str = "inprocess", quick: bool = False, airframe: Airframe | None = None,
                  params=None, state_source: str | None = None, sensor_noise_scale: float | None = None,
-                 **transport_options) -> RunResult:
+                 plant_airframe: Airframe | None = None, **transport_options) -> RunResult:
     """Run ``scenario`` (object, name or file) and return its :class:`RunResult` with metrics.
 
     ``controller`` defaults to the scenario's own; ``kernels`` is ``float32`` or
-    ``fixed`` (ADRC only: the baselines run in float).  ``state_source``
+    ``fixed`` (ADRC only: the baselines run in float), or ``mcu:TARGET``: the
+    estimator and the ADRC tick run in the emulated microcontroller (docs/pil.md)
+    and the metrics gain ``mcu_cycles_per_tick_*`` (in process).  ``state_source``
     (``estimated``: the onboard estimator on the sensor models, or ``truth``)
     defaults to the scenario's own, else ``estimated``; ``sensor_noise_scale``
     multiplies every sensor noise (default the scenario's, else 1).
+    ``plant_airframe`` (in process only) flies a plant of another airframe than
+    the one the controller is built for: mass and inertia errors.
+
+    In process, the run is the MAVLink run's bit-identical twin
+    (:func:`lab.runner_mavlink.inprocess_equivalent`): the same metrics either way.
     """
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     controller = controller or scn.controller
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
-    if kernels not in KERNELS:
-        raise ValueError(f"kernels must be one of {KERNELS}, got {kernels!r}")
+    check_kernels(kernels)
     if transport not in TRANSPORTS:
         raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
     state_source = state_source or getattr(scn, "state_source", None) or "estimated"
@@ -125,8 +166,11 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, kernel
     af = airframe or load_airframe(scn.airframe)
     duration = duration_of(scn, quick)
     if transport == "inprocess":
-        traj, wall, misses, notes = _run_inprocess(scn, af, controller, kernels, duration, params, sensing)
+        traj, wall, misses, notes = _run_inprocess(scn, af, controller, kernels, duration, params, sensing,
+                                                   plant_airframe)
     else:
+        if plant_airframe is not None:
+            raise ValueError("plant_airframe (a model error) is in process only: the sim process flies its airframe")
         try:
             from . import runner_mavlink
         except ImportError as exc:
@@ -135,9 +179,17 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, kernel
                                                        params=params, sensing=sensing, **transport_options)
         if "recover_from_t" in scn.metrics:
             _attitude_reference_from_twin(scn, af, controller, kernels, duration, params, traj, notes, sensing)
+    # in process, the metrics are computed on what the MAVLink link would have carried of the run (float32
+    # state, telemetry samples every 10 ms), so that both transports give the same metrics to the bit;
+    # the result keeps the full-precision trajectory for plots
+    scored = traj
+    if transport == "inprocess":
+        from .runner_mavlink import as_carried
+        scored = as_carried(traj)
     result = RunResult(scenario=scn.name, controller=controller, kernels=kernels, transport=transport,
                        sim_time_s=float(len(traj.time)) * 0.001, wall_time_s=wall, ticks=len(traj.time),
-                       deadline_misses=misses, metrics=compute_metrics(scn, traj, af), trajectory=traj,
+                       deadline_misses=misses, metrics=compute_metrics(scn, scored, af) | mcu_metrics(traj),
+                       trajectory=traj,
                        quick=quick, notes=notes, state_source=state_source)
     return result
 
@@ -157,19 +209,22 @@ def _attitude_reference_from_twin(scn, af, controller, kernels, duration, params
 
 
 def _run_inprocess(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params,
-                   sensing: "SensingOptions", wall: WallClock = SYSTEM):
-    from . import loop
-    contacts = [(c.t_start, c.t_end, c.force_body, c.point_body) for c in scn.contacts]
+                   sensing: "SensingOptions", plant_airframe: Airframe | None = None, wall: WallClock = SYSTEM):
+    # the MAVLink run's bit-identical twin (disarmed tick 0, commands from 1 ms, setpoints through float32),
+    # so that a scenario's metrics do not depend on the transport that flew it
+    from . import runner_mavlink
+    options = {}
+    if plant_airframe is not None:
+        from sim_bridge.plant import Plant
+        options["plant"] = Plant(plant_airframe, dt=0.001, seed=scn.seed)
     t0 = wall.perf_counter()
-    traj = loop.run(af, duration, controller=controller, kernels=kernels, schedule=loop_schedule(scn, af),
-                    wind=(scn.wind_steady_ned, scn.wind_w20), contacts=contacts, seed=scn.seed, params=params,
-                    initial_position=scn.initial_position_ned, on_ground=not scn.initial_hover,
-                    **sensing.loop_options(scn))
+    traj = runner_mavlink.inprocess_equivalent(scn, af, controller, kernels, duration, params, sensing, **options)
     elapsed = wall.perf_counter() - t0
     refused = [f"t={t:g} s {kind} {args} refused: {res}" for t, kind, args, res in traj.events
                if res is False or (isinstance(res, tuple) and res and res[0] is False)]
-    # in process there is no scheduler and no wall-clock deadline: nothing can be missed
-    return traj, elapsed, 0, refused
+    # in process there is no scheduler and no wall-clock deadline: only a tick in the emulated MCU
+    # whose cycles exceed the target's period misses its deadline
+    return traj, elapsed, mcu_deadline_misses(traj), refused
 
 
 # ---------------------------------------------------------------- metrics
@@ -222,6 +277,10 @@ def compute_metrics(scn: Scenario, traj, af: Airframe) -> dict[str, float | None
       onboard estimate) and the truth: position, velocity, and the largest of
       the roll, pitch, yaw differences per sample; only on the estimated state
       source (over MAVLink: at the ticks the firmware's telemetry sampled).
+    - ``rotor_jitter_rad_s``: RMS tick-to-tick change of the four rotor speed
+      commands from t_e on (what sensor noise costs the motors).
+    - ``rotor_sat_frac``: fraction of the rotor commands from t_e on at the
+      airframe's speed limits (an allocation out of authority).
     """
     t = traj.time
     mcfg = scn.metrics
@@ -229,9 +288,12 @@ def compute_metrics(scn: Scenario, traj, af: Airframe) -> dict[str, float | None
     out: dict[str, float | None] = {k: None for k in
                                     ("pos_err_final_m", "pos_dev_max_m", "z_rmse_m", "att_dev_max_deg",
                                      "overshoot_pct", "settling_time_s", "eso_corr", "pitch_recovery_s",
-                                     "est_pos_rmse_m", "est_vel_rmse_mps", "est_att_rmse_deg")}
+                                     "est_pos_rmse_m", "est_vel_rmse_mps", "est_att_rmse_deg",
+                                     "rotor_jitter_rad_s", "rotor_sat_frac")}
     if t[-1] < t_e:
         return out
+    out["rotor_jitter_rad_s"] = M.command_jitter(t, traj.rotor_cmd, t_e)
+    out["rotor_sat_frac"] = M.saturated_fraction(t, traj.rotor_cmd, af.speed_min, af.speed_max, t_e)
     pos = traj.position
     posmode = traj.mode == SETPOINT_POSITION
     after = t >= t_e - 1e-9

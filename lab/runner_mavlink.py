@@ -87,10 +87,12 @@ def command_plan(scn: Scenario, af: Airframe) -> list[tuple[float, list[tuple]]]
 
 
 def inprocess_equivalent(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float,
-                         params=None, sensing=None) -> loop.Trajectory:
+                         params=None, sensing=None, **loop_options) -> loop.Trajectory:
     """The in-process loop flying exactly what the MAVLink run flies (disarmed tick 0, commands at 1 ms).
 
-    Setpoints go through float32 as they do on the wire.
+    Setpoints go through float32 as they do on the wire.  ``loop_options`` go to
+    :func:`lab.loop.run` (e.g. ``plant``: a plant of another airframe than the
+    controller's, for model-error studies).
     """
     f32 = lambda v: float(np.float32(v))  # noqa: E731
     sched = []
@@ -105,7 +107,38 @@ def inprocess_equivalent(scn: Scenario, af: Airframe, controller: str, kernels: 
     return loop.run(af, duration, controller=controller, kernels=kernels, schedule=sched,
                     wind=(scn.wind_steady_ned, scn.wind_w20), contacts=contacts, seed=scn.seed, params=params,
                     initial_position=scn.initial_position_ned, on_ground=not scn.initial_hover, armed=False,
-                    **_sensing(sensing).loop_options(scn))
+                    **_sensing(sensing).loop_options(scn), **loop_options)
+
+
+def as_carried(traj: loop.Trajectory) -> MavTrajectory:
+    """What the MAVLink run records of an in-process trajectory: the same numbers as :func:`_from_logs` gets.
+
+    The plant's state, the true wrench and the arm commands cross the HIL link as float32 (the attitude as a
+    float32 quaternion, turned into Euler angles on arrival); the ESO and the estimate arrive as telemetry
+    every ``STREAM_US`` (the ticks at multiples of 10 ms, sample-and-hold between ESO samples); the
+    rotor speeds are not on the link.  Metrics computed on this view equal the MAVLink run's to the bit.
+    """
+    from sim_bridge.plant import euler_from_quaternion
+    f32 = lambda a: np.asarray(a, dtype=np.float32).astype(float)  # noqa: E731
+    n = len(traj.time)
+    valid = np.arange(n) % (STREAM_US // 1000) == 0
+    eso = np.where(valid[:, None], f32(traj.eso_z3), 0.0)
+    eso = eso[np.maximum.accumulate(np.where(valid, np.arange(n), 0))]
+    nan3 = np.full((n, 3), np.nan)
+    est_pos, est_vel, est_euler = nan3.copy(), nan3.copy(), nan3.copy()
+    for dst, src in ((est_pos, traj.est_position), (est_vel, traj.est_velocity), (est_euler, traj.est_euler)):
+        if src is not None:
+            dst[valid] = f32(src[valid])
+    euler = np.array([euler_from_quaternion(q) for q in f32(traj.quaternion)]) if n else np.zeros((0, 3))
+    return MavTrajectory(
+        time=traj.time.copy(), position=f32(traj.position), velocity=f32(traj.velocity), euler=euler,
+        rotor_speed=np.full((n, 4), np.nan), rotor_cmd=traj.rotor_cmd.copy(), est_position=est_pos,
+        est_velocity=est_vel, est_euler=est_euler, arm_lengths=f32(traj.arm_lengths),
+        fold_angles=f32(traj.fold_angles), arm_length_cmd=f32(traj.arm_length_cmd), fold_cmd=f32(traj.fold_cmd),
+        eso_z3=eso, dist_force=f32(traj.dist_force), dist_moment=f32(traj.dist_moment),
+        setpoint=traj.setpoint.copy(), att_ref=traj.att_ref.copy(), mode=traj.mode.copy(),
+        flags=np.zeros(n, dtype=np.int32), controller=traj.controller, kernels=traj.kernels, eso_valid=valid,
+        est_valid=valid & ~np.isnan(est_pos[:, 0]), state_source=traj.state_source, events=list(traj.events))
 
 
 def _sensing(sensing: SensingOptions | None) -> SensingOptions:

@@ -21,8 +21,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario name or path to a scenario .toml file")
     p.add_argument("--controller", choices=runner.CONTROLLERS, default=None,
                    help="controller to fly (default: the scenario's own, normally adrc)")
-    p.add_argument("--kernels", choices=runner.KERNELS, default="float32",
-                   help="ADRC kernel build: float32 or Q-format fixed point (default float32)")
+    p.add_argument("--kernels", type=_kernels, default="float32", metavar="KERNELS",
+                   help="ADRC kernel build: float32 or Q-format fixed point (default float32), or "
+                        "mcu:TARGET (mcu:stm32f405, mcu:stm32h743, mcu:stm32f103) to fly the cross-built "
+                        "image in the emulated microcontroller (docs/pil.md)")
     p.add_argument("--inprocess", action="store_true",
                    help="run FlightCore and Plant in this process (no sockets) instead of the "
                         "firmware and sim processes in MAVLink lockstep")
@@ -42,14 +44,29 @@ def add_sensing_options(p: argparse.ArgumentParser) -> None:
                    help="multiply every sensor noise by K (default: the scenario's, else 1; 0 = ideal sensors)")
 
 
-def _noise_scale(text: str) -> float:
+def _kernels(text: str) -> str:
     try:
-        k = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (k >= 0 and math.isfinite(k)):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return k
+        runner.check_kernels(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def number_arg(lowest: float, inclusive: bool = True):
+    """An argparse ``type``: a finite number >= ``lowest`` (> when not ``inclusive``), with a clear error."""
+    def parse(text: str) -> float:
+        try:
+            k = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not (math.isfinite(k) and (k >= lowest if inclusive else k > lowest)):
+            raise argparse.ArgumentTypeError(f"must be a finite number {'>=' if inclusive else '>'} {lowest:g}, "
+                                             f"got {text}")
+        return k
+    return parse
+
+
+_noise_scale = number_arg(0.0)
 
 
 def _fmt(v) -> str:
@@ -69,6 +86,11 @@ def summary(result: runner.RunResult, report: list[str]) -> str:
     keys = report or [k for k, v in result.metrics.items() if v is not None]
     for k in keys:
         lines.append(f"  {k:<18} {_fmt(result.metrics.get(k))}")
+    m = result.metrics
+    if m.get("mcu_cycles_per_tick_max") is not None:
+        lines.append(f"  {result.kernels} cycles per tick (estimator + controller): max "
+                     f"{m['mcu_cycles_per_tick_max']:.0f} ({100 * m['mcu_load_max']:.1f} % of the period), "
+                     f"p99 {m['mcu_cycles_per_tick_p99']:.0f}, mean {m['mcu_cycles_per_tick_mean']:.0f}")
     if result.controller == "adrc":
         for metric, bound, op, value, ok in runner.floor_checks(result):
             verdict = "not measured by this transport" if ok is None else "ok" if ok else "MISSED"

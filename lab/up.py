@@ -40,6 +40,9 @@ def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
     ap.add_argument("--tlog-dir", default=None, help="write sim.tlog (HIL link) and firmware.tlog (GCS links) here")
     ap.add_argument("--sim-arg", action="append", default=[], help="extra option for the sim (repeatable)")
     ap.add_argument("--fw-arg", action="append", default=[], help="extra option for the firmware (repeatable)")
+    ap.add_argument("--kernels", default=None, metavar="KERNELS",
+                    help="the firmware's kernels: float32, fixed, or mcu:TARGET "
+                         "(the processor in the loop, docs/pil.md)")
     args = ap.parse_args(argv)
     sim_args = list(args.sim_arg) + (["--world", args.world] if args.world else [])
     tdir = Path(args.tlog_dir) if args.tlog_dir else None
@@ -51,7 +54,8 @@ def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
                       sim_tlog=str(tdir / "sim.tlog") if tdir else None,
                       sim_tlog_every=1 if args.lockstep else 10,
                       fw_tlog=str(tdir / "firmware.tlog") if tdir else None,
-                      sim_args=sim_args, fw_args=list(args.fw_arg))
+                      sim_args=sim_args,
+                      fw_args=list(args.fw_arg) + (["--kernels", args.kernels] if args.kernels else []))
     stack = Stack(cfg)
     stopping = threading.Event()
     # Ctrl-C and SIGTERM only set the event: a KeyboardInterrupt raised at an arbitrary point (inside

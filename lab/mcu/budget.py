@@ -10,7 +10,9 @@ found by calling it directly with arguments that force each of its branches.
 The firmware's tick is the onboard estimator (``pfc_est_step``, lab.mcu.estimator)
 then the controller tick; the ``cycles_per_tick*``, ``budget_fraction*`` and
 ``tick_us*`` figures are their sums (docs/kernels.md), ``controller_*`` and
-``estimator_*`` the parts.
+``estimator_*`` the parts.  The comparison's baselines (PID, LQR: float32 kernels the
+firmware flies instead of the ADRC tick) are counted alongside (lab.mcu.baselines,
+``pid_*`` and ``lqr_*``), on the FPU targets.
 """
 from __future__ import annotations
 
@@ -110,14 +112,17 @@ def _self_cycles(p: TickProfile) -> int:
 def measure(target: Target | str, n_vectors: int = 10_000, trace_ticks: int = 3000,
             n_profiled: int = 60, seed: int = 0, kernels: str | None = None,
             estimator: bool | None = None, estimator_ticks: int = 3000,
-            estimator_sim_ticks: int = 1000) -> dict[str, Any]:
+            estimator_sim_ticks: int = 1000, baselines: bool | None = None) -> dict[str, Any]:
     """All the figures of ``prunefc mcu-budget`` for one target.
 
     ``kernels`` overrides the profile's kernel set (e.g. ``selftest_q``).  ``estimator``:
     measure the onboard estimator too (lab.mcu.estimator) and make the tick figures the
     whole firmware tick, estimator + controller; default: for the cext kernel sets
     (float32, fixed), not for the harness's own stand-ins.  ``estimator_ticks`` and
-    ``estimator_sim_ticks``: the lengths of its synthetic and simulator sensor traces."""
+    ``estimator_sim_ticks``: the lengths of its synthetic and simulator sensor traces.
+    ``baselines``: count the PID and LQR baselines' ticks too (lab.mcu.baselines: the
+    ``pid_*``, ``lqr_*`` keys, their bit-exactness entries counted into ``bit_exact_*``);
+    default: with the cext kernel sets (on the F103 they are reported as not built)."""
     if isinstance(target, str):
         target = load_target(target)
     kset = kernel_set(kernels or target.kernels)
@@ -189,6 +194,13 @@ def measure(target: Target | str, n_vectors: int = 10_000, trace_ticks: int = 30
         from .estimator import measure_estimator
         est = measure_estimator(target, n_ticks=estimator_ticks, sim_ticks=estimator_sim_ticks, seed=seed)
         exact.update(est["estimator_bit_exact"])
+    if baselines is None:
+        baselines = kset.name in ("float32", "fixed")
+    base: dict[str, Any] = {}
+    if baselines:
+        from .baselines import measure_baselines
+        base = measure_baselines(target, n_vectors=n_vectors, trace_ticks=trace_ticks, seed=seed)
+        exact.update(base.pop("baselines_bit_exact"))
 
     # the firmware's 1 ms tick: pfc_est_step, then the controller tick (docs/kernels.md)
     def whole(ctrl: int, est_key: str) -> int:
@@ -252,4 +264,5 @@ def measure(target: Target | str, n_vectors: int = 10_000, trace_ticks: int = 30
         "compiler_warnings": [w for w in build.warnings.splitlines() if "warning:" in w],
         "cflags": list(target.cflags),
         **{k: v for k, v in est.items() if k != "estimator_bit_exact"},
+        **base,
     }

@@ -73,7 +73,8 @@ def cext_dir() -> Path:
 
 def kernel_set(name: str) -> KernelSet:
     """The kernel sets the harness knows: ``float32``, ``fixed`` (cext) and the harness's
-    own stand-ins ``selftest`` (float) and ``selftest_q`` (Q16.16); ``estimator`` is the
+    own stand-ins ``selftest`` (float) and ``selftest_q`` (Q16.16); ``pid`` and ``lqr`` the
+    baselines' float32 ticks (cext/include/pfc_base.h); ``estimator`` is the
     onboard state estimator (cext's est_*.c and the trig.c it calls, float32 C: hardware
     float on an FPU target, software float on an FPU-less one)."""
     if name == "selftest":
@@ -99,6 +100,16 @@ def kernel_set(name: str) -> KernelSet:
                          RUNTIME / "shim_est.c", inc, "pfc_est_step", "f",
                          roots=("shim_est_type", "shim_params", "shim_est_ptr", "pfc_est_ekf_condition",
                                 "pfc_atan2f", "pfc_sincosf", "pfc_wrap_pi"))
+    if name in ("pid", "lqr"):
+        # the comparison's baselines as float32 kernels (cext/include/pfc_base.h): their tick,
+        # the ADRC tick's allocation, Euler angles and eq. 30 they share, trig.c; the
+        # parameters (LQR gains solved on the host) are written through shim_params by
+        # lab.mcu.baselines; the roots are the leaves it calls directly for the worst path
+        return KernelSet(name, (src / "base_common.c", src / f"base_{name}.c", src / "alloc.c",
+                                src / "virtual.c", src / "trig.c"),
+                         RUNTIME / f"shim_{name}.c", inc, f"pfc_{name}_tick", "f",
+                         roots=("shim_params", "pfc_atan2f", "pfc_asinf", "pfc_sincosf", "pfc_wrap_pi",
+                                "pfc_alloc_saturate", "pfc_wrench_map", "pfc_alloc_invert"))
     if name == "fixed":
         # the float sources (qconv.c's parameter/IO conversion, tick.c's paper preset and
         # what they call) are support code: linked for init only (--gc-sections drops the
@@ -108,7 +119,7 @@ def kernel_set(name: str) -> KernelSet:
                          roots=("pfc_fhan_q", "pfc_fal_half_q", "pfc_fal_quarter_q",
                                 "pfc_alloc_saturate_q", "shim_q_arg"),
                          support_sources=support)
-    raise KeyError(f"unknown kernel set '{name}' (selftest, selftest_q, float32, fixed, estimator)")
+    raise KeyError(f"unknown kernel set '{name}' (selftest, selftest_q, float32, fixed, pid, lqr, estimator)")
 
 
 def tool(name: str) -> str:

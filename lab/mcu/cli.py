@@ -37,6 +37,14 @@ def _table(r: dict[str, Any]) -> str:
             f"  controller ({r['tick_function']}): typical {r['controller_cycles_per_tick']}, "
             f"worst {r['controller_cycles_worst']} ({pct(r['controller_cycles_worst']):.2f} %)",
         ]
+    for kind, label in (("pid", "PID"), ("lqr", "LQR")):
+        if r.get(f"{kind}_cycles_worst") is not None:
+            lines.append(f"  baseline {label} ({r[f'{kind}_tick_function']}, instead of {r['tick_function']}): "
+                         f"typical {r[f'{kind}_cycles_typical']}, worst {r[f'{kind}_cycles_worst']} "
+                         f"({pct(r[f'{kind}_cycles_worst']):.2f} %); {r[f'{kind}_bit_exact_vectors']} vectors, "
+                         f"{r[f'{kind}_bit_exact_mismatches']} mismatches")
+        elif r.get("baselines_note"):
+            lines.append(f"  baseline {label}: {r['baselines_note']}")
     lines += [
         f"  bit-exact host/MCU  {r['bit_exact_vectors']} vectors, {r['bit_exact_mismatches']} mismatches",
         f"  flash {r['flash_bytes']} B, state {r['state_bytes']} B, params {r['params_bytes']} B, "
@@ -47,7 +55,8 @@ def _table(r: dict[str, Any]) -> str:
     ]
     for name, k in list(r["per_kernel"].items())[:14]:
         lines.append(f"    {name:28s} {k['cycles']:6d} cycles  x{k['calls']}")
-    problems = r["symbol_problems"] + r.get("estimator_symbol_problems", [])
+    problems = (r["symbol_problems"] + r.get("estimator_symbol_problems", [])
+                + r.get("pid_symbol_problems", []) + r.get("lqr_symbol_problems", []))
     if problems:
         lines.append("  SYMBOL PROBLEMS: " + "; ".join(problems))
     return "\n".join(lines)
@@ -66,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="length of the estimator's synthetic sensor trace (1 kHz ticks)")
     ap.add_argument("--no-estimator", action="store_true",
                     help="the controller tick alone (the tick figures without the onboard estimator)")
+    ap.add_argument("--no-baselines", action="store_true",
+                    help="skip the PID and LQR baselines' ticks (the pid_* and lqr_* figures)")
     args = ap.parse_args(argv)
     from .budget import measure
     from .build import BuildError, ToolchainMissing
@@ -76,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             results.append(measure(load_target(name), n_vectors=args.vectors, kernels=args.kernels,
                                    estimator=False if args.no_estimator else None,
-                                   estimator_ticks=args.estimator_ticks))
+                                   estimator_ticks=args.estimator_ticks,
+                                   baselines=False if args.no_baselines else None))
         except (ToolchainMissing, EmulatorMissing, TargetError) as exc:
             print(f"prunefc mcu-budget: {exc}", file=sys.stderr)
             return 2

@@ -95,23 +95,30 @@ class Float32Workload(Workload):
             inside = max(cost(name, (), (e, 0.004)) for e in (0.0, 0.002, -0.001, 0.004))
             outside = max(cost(name, (), (e, 0.004)) for e in (0.0041, -0.5, 30.0))
             res[name] = {"worst": max(inside, outside), "per_branch": {"inside": inside, "outside": outside}}
-        # saturation: nominal inverse map, then wrenches that saturate nothing, thrust, roll/pitch, yaw
-        cn_inv, u_addr, n2_addr = SCRATCH + 0x1000, SCRATCH + 0x1100, SCRATCH + 0x1200
-        c_addr, len_addr, fold_addr = SCRATCH + 0x1300, SCRATCH + 0x1400, SCRATCH + 0x1500
-        kf, km, lref = 6.33e-5, 6.1e-7, 0.2
-        machine.write(len_addr, struct.pack("<4f", *(0.2,) * 4))
-        machine.write(fold_addr, struct.pack("<4f", *(0.0,) * 4))
-        machine.call_vfp("pfc_wrench_map", (len_addr, fold_addr, c_addr), (kf, km))
-        machine.call_vfp("pfc_alloc_invert", (c_addr, cn_inv), (kf, km, lref, 0.0))
-        sat = {}
-        for label, U in (("none", (363.0, 0.0, 0.0, 0.0)), ("thrust_high", (2000.0, 0.0, 0.0, 0.0)),
-                         ("thrust_low", (-50.0, 5.0, -5.0, 0.1)), ("roll_pitch", (363.0, 60.0, -60.0, 0.0)),
-                         ("yaw", (363.0, 0.0, 0.0, 5.0)), ("all", (1500.0, 80.0, 80.0, 8.0)),
-                         ("all_low", (5.0, -80.0, 80.0, -8.0))):
-            machine.write(u_addr, struct.pack("<4f", *U))
-            sat[label] = cost("pfc_alloc_saturate", (cn_inv, u_addr, n2_addr), (kf, km, lref, 0.0, 1800.0 ** 2))
-        res["pfc_alloc_saturate"] = {"worst": max(sat.values()), "per_branch": sat}
+        res["pfc_alloc_saturate"] = saturate_worst(machine, counter)
         return res
+
+
+def saturate_worst(machine: Machine, counter: Counter) -> dict[str, Any]:
+    """pfc_alloc_saturate's stages by direct calls (the float32 tick's and the baselines'):
+    the nominal inverse map, then wrenches that saturate nothing, thrust, roll/pitch, yaw."""
+    def cost(name: str, ints=(), floats=()) -> int:
+        return _cost(machine, counter, name, ints, floats)
+    cn_inv, u_addr, n2_addr = SCRATCH + 0x1000, SCRATCH + 0x1100, SCRATCH + 0x1200
+    c_addr, len_addr, fold_addr = SCRATCH + 0x1300, SCRATCH + 0x1400, SCRATCH + 0x1500
+    kf, km, lref = 6.33e-5, 6.1e-7, 0.2
+    machine.write(len_addr, struct.pack("<4f", *(0.2,) * 4))
+    machine.write(fold_addr, struct.pack("<4f", *(0.0,) * 4))
+    machine.call_vfp("pfc_wrench_map", (len_addr, fold_addr, c_addr), (kf, km))
+    machine.call_vfp("pfc_alloc_invert", (c_addr, cn_inv), (kf, km, lref, 0.0))
+    sat = {}
+    for label, U in (("none", (363.0, 0.0, 0.0, 0.0)), ("thrust_high", (2000.0, 0.0, 0.0, 0.0)),
+                     ("thrust_low", (-50.0, 5.0, -5.0, 0.1)), ("roll_pitch", (363.0, 60.0, -60.0, 0.0)),
+                     ("yaw", (363.0, 0.0, 0.0, 5.0)), ("all", (1500.0, 80.0, 80.0, 8.0)),
+                     ("all_low", (5.0, -80.0, 80.0, -8.0))):
+        machine.write(u_addr, struct.pack("<4f", *U))
+        sat[label] = cost("pfc_alloc_saturate", (cn_inv, u_addr, n2_addr), (kf, km, lref, 0.0, 1800.0 ** 2))
+    return {"worst": max(sat.values()), "per_branch": sat}
 
 
 def _fhan_branch(machine: Machine, x1: float, x2: float, r: float, h: float) -> int:

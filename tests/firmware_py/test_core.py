@@ -285,3 +285,145 @@ def test_core_speaks_the_c_kernels_numbers():
         assert core.mode == kernels.MODE_POSITION
         assert core.tick(0, *hover_meas()).flags & kernels.FLAG_DISARMED
         assert core.set_attitude_target(0.0, 0.0, 0.0, 300.0) and core.mode == kernels.MODE_ATTITUDE
+
+
+# ------------------------------------------------------------------ the baselines as C kernels
+def _baseline_twin(controller: str):
+    """The cext kernel FlightCore should be flying, built independently from the airframe and preset."""
+    from firmware_py.lqr import HoverLQR
+    model = dict(dt=0.001, mass=AF.total_mass, g=AF.g, inertia=np.asarray(AF.nominal_inertia), kf=AF.kf,
+                 km=AF.km, speed_min=AF.speed_min, speed_max=AF.speed_max, lever_ref=AF.arm_length_nominal)
+    values = P.preset("tuned")
+    if controller == "pid":
+        return kernels.PidKernel(model, values)
+    design = HoverLQR(AF.total_mass, np.asarray(AF.nominal_inertia), AF.g, 0.001)
+    design.set_gains(values)
+    return kernels.LqrKernel(model, design)
+
+
+def _moving_meas(k: int):
+    """A measurement that moves (so integrators, D terms and flags all change), float32."""
+    t = k * 0.001
+    q = np.array([math.cos(0.02 * math.sin(t)), 0.02 * math.sin(3 * t), -0.015, 0.3 * math.sin(t)], F32)
+    q /= np.linalg.norm(q)
+    return (np.array([0.1 * math.sin(t), -0.2, -3.0 + 0.1 * t], F32), np.array([0.2, -0.1, 0.05], F32),
+            q.astype(F32), np.array([0.01, -0.02, 0.03], F32), np.full(4, AF.arm_length_nominal, F32),
+            np.array([0.0, 0.2 * min(t, 1.0), 0.0, 0.0], F32))
+
+
+@pytest.mark.parametrize("controller", ["pid", "lqr"])
+def test_baseline_flies_the_c_kernel_bit_for_bit(controller):
+    """FlightCore's baseline is the float32 C kernel (cext PidKernel / LqrKernel): its commands are
+    the independently built kernel's bit for bit, through a position step, an attitude segment and
+    a re-arm; the outputs are views onto the kernel's struct (nothing copied per tick)."""
+    core = FlightCore(AF, controller=controller)
+    twin = _baseline_twin(controller)
+    assert core.out.rotor_speed_cmd.base is not None and core.out.rotor_speed_cmd.dtype == F32
+    core.set_position_target(1.0, -0.5, -4.0, 3.0)
+    twin.set_position_target(1.0, -0.5, -4.0, 3.0)
+    core.arm()
+    twin.reset()
+    twin.set_armed(True)
+    for k in range(600):
+        if k == 300:
+            assert core.set_attitude_target(0.05, -0.04, 0.3, 380.0)
+            twin.set_attitude_target(0.05, -0.04, 0.3, 380.0)
+        if k == 450:
+            core.disarm()
+            twin.set_armed(False)
+        if k == 460:
+            core.arm()
+            twin.reset()
+            twin.set_armed(True)
+        meas = _moving_meas(k)
+        out = core.tick(k * 1000, *meas)
+        flags = twin.tick(*meas)
+        assert out.flags == flags
+        np.testing.assert_array_equal(out.rotor_speed_cmd, twin.rotor_cmd)
+        np.testing.assert_array_equal(out.wrench, twin.wrench)
+        np.testing.assert_array_equal(out.att_ref, twin.att_ref)
+    assert core._baseline.armed and not out.flags & FLAG_DISARMED
+
+
+def test_controller_switches_in_flight_and_back():
+    """ADRC -> PID -> LQR -> ADRC while armed and hovering: every switch keeps commanding the hover
+    (a fresh controller from the next measurement), the outputs follow the new kernel."""
+    core = FlightCore(AF)
+    core.set_position_target(0.0, 0.0, -3.0, 0.0)
+    core.arm()
+    t = 0
+    for value, name in ((1, "pid"), (2, "lqr"), (0, "adrc"), (2, "lqr")):
+        for _ in range(100):
+            out = core.tick(t, *hover_meas())
+            t += 1000
+        assert core.set_param("FC_CONTROLLER", value) and core.controller == name
+        assert core.armed
+        for _ in range(100):
+            out = core.tick(t, *hover_meas())
+            t += 1000
+        assert not out.flags & FLAG_DISARMED
+        assert np.allclose(out.rotor_speed_cmd, AF.hover_speed, rtol=0.02), name
+        target = core._adrc if core._adrc is not None else core._baseline
+        assert out.rotor_speed_cmd is target.rotor_cmd
+    # a switch while disarmed stays disarmed
+    core.disarm()
+    assert core.set_param("FC_CONTROLLER", 1)
+    assert core.tick(t, *hover_meas()).flags & FLAG_DISARMED
+
+
+@pytest.mark.parametrize("controller", ["pid", "lqr"])
+def test_model_scales_reach_the_baseline_kernel_in_place(controller):
+    """FC_MASS_SCALE / FC_INERT_SCALE reach the baseline's model between ticks with its integrators
+    kept (the LQR's K re-solved for the new model); the result is the twin built on that model."""
+    core = FlightCore(AF, controller=controller)
+    core.set_position_target(0.5, 0.0, -3.0, 0.0)
+    core.arm()
+    for k in range(200):
+        core.tick(k * 1000, *_moving_meas(k))
+    ints = (core._baseline.vel_int if controller == "pid" else core._baseline.pos_int).copy()
+    assert np.abs(ints).max() > 0
+    assert core.set_param("FC_MASS_SCALE", 1.2) and core.set_param("FC_INERT_SCALE", 0.8)
+    b = core._baseline
+    assert b.params[1] == F32(AF.total_mass * 1.2)                    # pfc_base_model_t.mass
+    np.testing.assert_array_equal(b.params[3:6], (np.asarray(AF.nominal_inertia) * 0.8).astype(F32))
+    kept = b.vel_int if controller == "pid" else b.pos_int
+    if controller == "pid":
+        np.testing.assert_array_equal(kept, ints)
+    else:
+        np.testing.assert_array_equal(kept, np.clip(ints, -b.pos_int_max, b.pos_int_max).astype(F32))
+        from firmware_py.lqr import HoverLQR
+        design = HoverLQR(AF.total_mass * 1.2, np.asarray(AF.nominal_inertia) * 0.8, AF.g, 0.001)
+        design.set_gains(core.params())
+        np.testing.assert_array_equal(b.K, design.k.astype(F32))
+        assert b.thrust_hover == pytest.approx(AF.total_mass * 1.2 * AF.g, rel=1e-6)
+
+
+def test_baseline_gains_reach_the_kernel():
+    core = FlightCore(AF, controller="pid")
+    assert core.set_param("PID_RATE_P", 9.0) and core._baseline.get_param("rate_p") == F32(9.0)
+    assert core.set_param("FC_TILT_MAX", 0.4)
+    assert core._baseline.get_param("tan_tilt_max") == pytest.approx(math.tan(0.4), rel=1e-6)
+    core = FlightCore(AF, controller="lqr")
+    k0 = core._baseline.K.copy()
+    assert core.set_param("LQR_Q_XY", 10.0)
+    assert not np.array_equal(core._baseline.K, k0)
+    np.testing.assert_array_equal(core._baseline.K, core._design.k.astype(F32))
+    k1 = core._baseline.K.copy()
+    assert core.set_param("ADRC_Z_B01", 150.0)              # not the LQR's: K untouched
+    np.testing.assert_array_equal(core._baseline.K, k1)
+
+
+def test_baseline_ignores_the_kernels_arithmetic():
+    """The baselines exist in float32 only: FC_KERNELS set while one flies is stored, the baseline
+    keeps flying (its integrators too), and the ADRC picks the value up at the next switch."""
+    core = FlightCore(AF, controller="pid")
+    core.set_position_target(0.5, 0.0, -3.0, 0.0)
+    core.arm()
+    for k in range(100):
+        core.tick(k * 1000, *_moving_meas(k))
+    before = core._baseline
+    ints = before.vel_int.copy()
+    assert core.set_param("FC_KERNELS", 1) and core.get_param("FC_KERNELS") == 1
+    assert core._baseline is before and np.array_equal(before.vel_int, ints)
+    core2 = FlightCore(AF, controller="lqr", kernels="fixed")
+    assert type(core2._baseline).__name__ == "LqrKernel"

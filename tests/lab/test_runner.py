@@ -15,7 +15,7 @@ import pytest
 from firmware_py._adrc import kernels_available
 from lab import loop, runner
 from prunefc.airframe import load_airframe
-from prunefc.scenario import load_scenario
+from prunefc.scenario import list_scenarios, load_scenario
 
 AF = load_airframe("paper")
 HAVE_CEXT = True
@@ -199,7 +199,9 @@ def test_a_deform_run_really_deformed_and_the_metric_is_the_plants_truth():
     assert np.allclose(tr.fold_angles[-1, :2], math.radians(30.0), atol=half_lsb + 1e-6)
     assert np.allclose(tr.fold_angles[-1, 2:], 0.0)
     after = tr.time >= 10.0
-    direct = np.max(np.linalg.norm(tr.position[after] - np.array([2.0, 4.0, -6.0]), axis=1))
+    # scored as the MAVLink link carries the plant's position: float32
+    carried = tr.position.astype(np.float32).astype(float)
+    direct = np.max(np.linalg.norm(carried[after] - np.array([2.0, 4.0, -6.0]), axis=1))
     assert r.metrics["pos_dev_max_m"] == pytest.approx(direct, rel=1e-12)
     assert r.ticks == len(tr.time) == round(14.0 / 0.001)
 
@@ -327,6 +329,25 @@ def test_mavlink_lockstep_run_is_bit_identical_to_the_in_process_loop(name, tmp_
         # the core took the attitude targets (the in-process twin's mode is the core's own)
         assert ref.mode[-1] == 1 and (ref.mode[:2000] == 0).all(), "position mode, then attitude mode"
     assert not [n for n in r.notes if "refused" in n], r.notes
+    # and `prunefc scenario --inprocess` is that twin: its metrics are the MAVLink run's, to the bit
+    assert runner.run_scenario(scn, transport="inprocess", quick=True).metrics == r.metrics
+
+
+#: every bundled scenario: in the default set the deformation the processor-in-the-loop work is judged on
+#: (pruning-force is the bit-identity test's); the others under -m slow (about 15 s each through MAVLink)
+TWIN_METRICS = [n if n == "deform-single-fold" else pytest.param(n, marks=pytest.mark.slow)
+                for n in list_scenarios() if n != "pruning-force"]
+
+
+@needs_mavlink
+@pytest.mark.parametrize("name", TWIN_METRICS)
+def test_in_process_metrics_equal_the_mavlink_runs(name):
+    """Oracle: the MAVLink lockstep run of the same scenario. The in-process run is its twin and is scored on
+    what the link carries (float32 state, 10 ms telemetry samples), so every metric is equal, not close."""
+    mav = runner.run_scenario(name, transport="mavlink", quick=True)
+    local = runner.run_scenario(name, transport="inprocess", quick=True)
+    assert local.metrics == mav.metrics
+    assert any(v is not None for v in local.metrics.values())
 
 
 # Through MAVLink in the default set: pruning-force whole in the bit-identity test above (which checks its

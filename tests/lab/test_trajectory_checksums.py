@@ -1,14 +1,16 @@
 """Every scenario flies the trajectory it flew before the code was reorganised, to the bit.
 
 ``tests/data/trajectory_checksums.json`` holds a SHA-256 of each scenario's in-process
-run (``--quick`` duration) per controller and kernel build, recorded on the code as it
-stood before the packages were laid out as they are now. A refactor that changes any
-state, command, estimate or flag of any tick changes the hash. The hashes are of this
+run (``--quick`` duration) per controller and kernel build, recorded on a commit known to be
+right and recorded again only by a change meant to change trajectories (its commit says
+why: the latest, the in-process run becoming the MAVLink run's twin and the baselines
+flying as C kernels). A refactor that changes any state, command, estimate or flag of any
+tick changes the hash. The hashes are of this
 platform's build (the C is compiled with ``-ffp-contract=off``, but libm and numpy's
 SIMD paths may differ elsewhere); on another platform record them again first, from a
 commit known to be right, with ``PRUNEFC_RECORD_CHECKSUMS=1``.
 
-ADRC float32 runs in the default set; the fixed-point build and the numpy baselines under ``-m slow``.
+ADRC float32 runs in the default set; the fixed-point build and the baselines under ``-m slow``.
 """
 from __future__ import annotations
 

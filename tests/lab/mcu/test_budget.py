@@ -239,6 +239,9 @@ def test_cli_json(capsys):
     for key in ("target", "clock_hz", "tick_hz", "cycles_per_tick", "cycles_per_tick_worst",
                 "budget_fraction", "per_kernel", "bit_exact_vectors", "bit_exact_mismatches",
                 "flash_bytes", "stack_bytes", "controller_cycles_worst", "estimator_cycles_worst",
-                "estimator_cycles_typical", "estimator_cycles_mean", "estimator_jobs", "bit_exact_estimator_trace"):
+                "estimator_cycles_typical", "estimator_cycles_mean", "estimator_jobs", "bit_exact_estimator_trace",
+                "pid_cycles_typical", "pid_cycles_worst", "lqr_cycles_typical", "lqr_cycles_worst",
+                "bit_exact_pid_trace", "bit_exact_lqr_trace"):
         assert key in r
     assert r["target"] == "stm32h743" and r["tick_hz"] == 1000
+    assert r["pid_cycles_typical"] <= r["pid_cycles_worst"] and r["lqr_cycles_typical"] <= r["lqr_cycles_worst"]
