@@ -31,7 +31,7 @@ import os
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 from firmware_py.atomicfile import atomic_write
 from firmware_py.params import Param
@@ -132,8 +132,7 @@ class ParamStore:
     # --- persistence -----------------------------------------------------------------------
     def render(self) -> str:
         """The store's file text (with its CRC line)."""
-        body = HEADER + "\n" + "".join(f"{n}\t{self.get(n)!r}\n" for n in self._order)
-        return body + f"# crc32 {zlib.crc32(body.encode()):08x}\n"
+        return render_store(self.values())
 
     def save(self) -> str:
         """Write the store atomically; returns '' or the reason it could not be written."""
@@ -197,6 +196,12 @@ class ParamStore:
         except OSError:
             return ""
         return f" (kept as {aside.name})"
+
+
+def render_store(values: Mapping[str, float]) -> str:
+    """The file text of ``values`` (in their order), closed by its CRC line: what :func:`parse_store` reads."""
+    body = HEADER + "\n" + "".join(f"{n}\t{float(v)!r}\n" for n, v in values.items())
+    return body + f"# crc32 {zlib.crc32(body.encode()):08x}\n"
 
 
 def parse_store(data: bytes) -> dict[str, float]:

@@ -23,6 +23,8 @@ PROVIDERS = [
     "firmware_py.tickbench",  # fw_tick_us, fw_control_task_p50/p99/max_us (the firmware process's own work)
     "lab.link_bench",         # lockstep_ticks_per_s, pingpong_per_s, realtime jitter
     "lab.mcu.bench",          # mcu_f405_cycles_per_tick, emulated/counted ticks per second
+    "lab.mcu.pil_bench",      # pil_ticks_per_s: the closed loop with the MCU in it, and where its time goes
+    "lab.sweep_bench",        # sweep_runs_per_s_1_worker / _2_workers, sweep_speedup_2_workers (Dask scaling)
 ]
 
 

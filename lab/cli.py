@@ -18,6 +18,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "gcs": ("gcs.cli", "ground-station commands over MAVLink"),
     "scenario": ("lab.scenario_cli", "run one scenario and report its metrics"),
     "reproduce": ("lab.reproduce", "rerun the paper's experiments, figures and report"),
+    "sweep": ("lab.sweep_cli", "Monte Carlo sweep of scenarios x controllers x seeds on Dask"),
+    "tune": ("lab.tune_cli", "tune a controller on training seeds, judge it on held-out seeds"),
     "bench": ("lab.bench", "host speed figures of every part"),
     "mcu-budget": ("lab.mcu.cli", "cycle budget of the control tick on MCU targets"),
 }
@@ -28,6 +30,16 @@ def _usage() -> str:
     lines = ["usage: prunefc COMMAND [options]   (prunefc COMMAND --help for each)", "", "commands:"]
     lines += [f"  {name:<{width}}  {desc}" for name, (_, desc) in COMMANDS.items()]
     return "\n".join(lines)
+
+
+def _option_value(args: list[str], option: str) -> str | None:
+    """The value of ``option`` in ``args`` (``--opt V`` or ``--opt=V``), None if absent."""
+    for i, a in enumerate(args):
+        if a == option and i + 1 < len(args):
+            return args[i + 1]
+        if a.startswith(option + "="):
+            return a.split("=", 1)[1]
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,6 +57,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"prunefc: unknown command '{name}'\n\n{_usage()}", file=sys.stderr)
         return 2
     module_name = COMMANDS[name][0]
+    if name == "firmware":
+        # the firmware package cannot import the lab's kernel backends (layers): register them here
+        from .loop import load_kernel_backend
+        load_kernel_backend(_option_value(args, "--kernels"))
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:

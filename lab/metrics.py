@@ -111,3 +111,21 @@ def recovery_time(t: np.ndarray, x: np.ndarray, ref, t_from: float, tol: float) 
     if not outside.any():
         return 0.0
     return float(tt[int(np.nonzero(outside)[0][-1]) + 1] - t_from)
+
+
+def command_jitter(t: np.ndarray, cmd: np.ndarray, t_from: float) -> float:
+    """RMS tick-to-tick change of every channel of ``cmd`` (N, k) from ``t_from`` on: the control effort that
+    noise costs (a smooth command has none; one alternating by +-a every tick has a * 2)."""
+    mask = _after(t, t_from)
+    c = np.asarray(cmd, dtype=float)[mask]
+    if len(c) < 2:
+        return 0.0
+    d = np.diff(c, axis=0)
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def saturated_fraction(t: np.ndarray, cmd: np.ndarray, low: float, high: float, t_from: float) -> float:
+    """Fraction of the entries of ``cmd`` (N, k) from ``t_from`` on at or beyond ``low`` or ``high``."""
+    mask = _after(t, t_from)
+    c = np.asarray(cmd, dtype=float)[mask]
+    return float(np.mean((c <= low) | (c >= high)))

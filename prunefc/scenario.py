@@ -55,7 +55,7 @@ SCENARIO_DIR = Path(__file__).with_name("scenarios")
 EVENT_TYPES = ("position", "attitude", "deform")
 METRICS = ("pos_err_final_m", "pos_dev_max_m", "z_rmse_m", "att_dev_max_deg", "overshoot_pct",
            "settling_time_s", "eso_corr", "pitch_recovery_s", "est_pos_rmse_m", "est_vel_rmse_mps",
-           "est_att_rmse_deg")
+           "est_att_rmse_deg", "rotor_jitter_rad_s", "rotor_sat_frac")
 
 
 class ScenarioError(ValueError):

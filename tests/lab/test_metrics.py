@@ -76,3 +76,21 @@ def test_recovery_time_after_a_disturbance():
 def test_windows_past_the_end_are_an_error_not_a_silent_zero():
     with pytest.raises(ValueError, match="no samples"):
         metrics.rmse(T, T, 0.0, t_from=100.0)
+
+
+def test_command_jitter_of_an_alternating_and_of_a_ramping_command():
+    t = np.arange(1000) * 0.001
+    alt = np.where(np.arange(1000) % 2 == 0, 1.0, -1.0)[:, None] * np.ones((1, 4)) * 3.0
+    assert metrics.command_jitter(t, alt, 0.0) == pytest.approx(6.0)          # +-3 every tick: steps of 6
+    ramp = (np.arange(1000) * 0.5)[:, None] * np.ones((1, 4))
+    assert metrics.command_jitter(t, ramp, 0.5) == pytest.approx(0.5)         # a constant slope: its step
+    assert metrics.command_jitter(t, np.ones((1000, 4)), 0.0) == 0.0
+
+
+def test_saturated_fraction_counts_entries_at_either_limit_after_t_from():
+    t = np.arange(10) * 0.1
+    cmd = np.full((10, 4), 50.0)
+    cmd[8:, 0] = 100.0        # two ticks of one rotor at the top
+    cmd[9, 1] = 0.0           # one tick of another at the bottom
+    assert metrics.saturated_fraction(t, cmd, 0.0, 100.0, 0.0) == pytest.approx(3 / 40)
+    assert metrics.saturated_fraction(t, cmd, 0.0, 100.0, 0.85) == pytest.approx(2 / 4)
