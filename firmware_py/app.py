@@ -183,6 +183,8 @@ class Firmware:
         self._measured_from = memoryview(self.state.vector).cast("B")
         self._measured_to = memoryview(self.status.measured).cast("B")
         self.telemetry = Telemetry(self.status, self.broadcast, self.airframe, self.scheduler, self.sysid, wall)
+        # the processor in the loop, if the core flies one: its cycles are the load SYS_STATUS reports
+        self.telemetry.mcu = getattr(self.core, "kernel_backend", None)
         self.handler = GcsHandler(self, wall)
         #: identical warnings at most once per interval per link (and on stderr), repeats counted
         self.repeats = RepeatLimiter(wall)

@@ -115,6 +115,10 @@ class Telemetry:
         self._airframe = airframe
         self._timing = timing
         self._load_task = load_task
+        #: the processor in the loop (``core.kernel_backend`` of an ``mcu:TARGET`` core), or None
+        self.mcu = None
+        self._mcu_timing_window, self._mcu_load_window = _TickWindow(), _TickWindow()
+        self._mcu_misses = 0
         self._sysid = int(sysid)
         self._wall = wall
         # frame totals at the last SYS_STATUS: its drop rate covers the window since then
@@ -254,8 +258,7 @@ class Telemetry:
         good, bad = self._comm_window()
         drop = int(round(10000.0 * bad / (good + bad))) if good + bad else 0
         errors = min(0xFFFF, st.rx_dropped)
-        timing = self._timing
-        load = percent_to_sys_status_load(timing.summary(timing.task(self._load_task)).load_percent)
+        load = self._load()
         return [_m.MAVLink_sys_status_message(present, enabled, health, load, 0xFFFF, -1, -1, min(drop, 10000),
                                               errors, min(0xFFFF, st.deadline_misses),
                                               min(0xFFFF, st.overruns), min(0xFFFF, st.hil_disconnects),
@@ -402,12 +405,42 @@ class Telemetry:
 
     def _build_prunefc_timing(self, now_us: int) -> list:
         out = []
-        for task_id, s in enumerate(self._timing.summaries()):
+        summaries = self._timing.summaries()
+        for task_id, s in enumerate(summaries):
             out.append(_m.MAVLink_prunefc_timing_message(
                 now_us, task_id, s.name.encode()[:16], s.period_us, s.exec_min_us, s.exec_p50_us, s.exec_p99_us,
                 s.exec_max_us, s.runs & 0xFFFFFFFF, s.deadline_misses & 0xFFFFFFFF, s.overruns & 0xFFFFFFFF,
                 s.load_percent, s.late_p50_us, s.late_p99_us, s.late_max_us))
+        if self.mcu is not None:
+            out.append(self._mcu_timing(now_us, len(summaries)))
         return out
+
+    def _mcu_timing(self, now_us: int, task_id: int):
+        """The processor in the loop as one more task, ``mcu``: the window's ticks in microseconds of the
+        target's clock (cycles / clock), the ticks over the period since boot, the window's mean load."""
+        backend = self.mcu
+        c = self._mcu_timing_window.take(backend)
+        us = 1e6 / backend.clock_hz
+        period_us = int(round(backend.budget_cycles * us))
+        self._mcu_misses += int(np.count_nonzero(c > backend.budget_cycles))
+        if c.size:
+            stats = (float(c.min()) * us, float(np.percentile(c, 50)) * us, float(np.percentile(c, 99)) * us,
+                     float(c.max()) * us, 100.0 * float(c.mean()) / backend.budget_cycles)
+        else:
+            stats = (0.0, 0.0, 0.0, 0.0, 0.0)
+        return _m.MAVLink_prunefc_timing_message(now_us, task_id, MCU_TASK_NAME, period_us, *stats[:4],
+                                                 backend.ticks & 0xFFFFFFFF, self._mcu_misses & 0xFFFFFFFF, 0,
+                                                 stats[4], 0.0, 0.0, 0.0)
+
+    def _load(self) -> int:
+        """SYS_STATUS.load: the MCU's cycles over its period when the processor is in the loop (the load the
+        target would have), else the load task's host time over its period."""
+        if self.mcu is not None:
+            c = self._mcu_load_window.take(self.mcu)
+            percent = 100.0 * float(c.mean()) / self.mcu.budget_cycles if c.size else 0.0
+            return percent_to_sys_status_load(percent)
+        timing = self._timing
+        return percent_to_sys_status_load(timing.summary(timing.task(self._load_task)).load_percent)
 
     # --- on request ----------------------------------------------------------------------------
     def autopilot_version(self):
@@ -425,6 +458,22 @@ class Telemetry:
     def protocol_version():
         """PROTOCOL_VERSION: MAVLink 2 (the definitions' and library's hashes are not known here: zeros)."""
         return _m.MAVLink_protocol_version_message(MAVLINK_VERSION, MAVLINK_VERSION, MAVLINK_VERSION, [0] * 8, [0] * 8)
+
+
+#: PRUNEFC_TIMING's task name for the processor in the loop's ticks (docs/pil.md)
+MCU_TASK_NAME = b"mcu"
+
+
+class _TickWindow:
+    """The ticks of the processor in the loop not yet reported by one stream (each stream its own window)."""
+
+    def __init__(self) -> None:
+        self._seen = 0
+
+    def take(self, backend) -> np.ndarray:
+        c = backend.cycles_since(self._seen)
+        self._seen += len(c)
+        return c
 
 
 #: AUTOPILOT_VERSION.capabilities: only what the firmware does (see Telemetry.autopilot_version)

@@ -110,7 +110,11 @@ def mcu_metrics(traj) -> dict[str, float | None]:
     clock, and the largest share of the control period one tick used."""
     cycles = getattr(traj, "mcu_cycles", None)
     if cycles is None or len(cycles) == 0:
-        return {}
+        # through MAVLink: the worst tick of the firmware's reports (no per-tick record crosses the link)
+        worst = getattr(traj, "mcu_cycles_max_reported", None)
+        if worst is None:
+            return {}
+        return {"mcu_cycles_per_tick_max": float(worst), "mcu_load_max": float(worst) / float(traj.mcu_budget_cycles)}
     c = np.asarray(cycles, dtype=np.int64)
     return {"mcu_cycles_per_tick_max": float(c.max()), "mcu_cycles_per_tick_p99": float(np.percentile(c, 99)),
             "mcu_cycles_per_tick_mean": float(c.mean()),

@@ -71,6 +71,8 @@ class MavTrajectory(loop.Trajectory):
 
     eso_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     est_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: with the processor in the loop: the worst tick the firmware's PRUNEFC_TIMING reported (cycles)
+    mcu_cycles_max_reported: int | None = None
 
 
 def command_plan(scn: Scenario, af: Airframe) -> list[tuple[float, list[tuple]]]:
@@ -177,7 +179,21 @@ def run(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: fl
             shutil.copytree(work, keep_dir, dirs_exist_ok=True)
         shutil.rmtree(work, ignore_errors=True)
     misses = max((t.deadline_misses for t in telemetry["timing"] if t.task_id == 0), default=0)
+    _mcu_reported(traj, telemetry["timing"], kernels)
     return traj, elapsed, int(misses), notes
+
+
+def _mcu_reported(traj: "MavTrajectory", timing: list, kernels: str) -> None:
+    """The processor in the loop's worst tick as the firmware reported it (PRUNEFC_TIMING task ``mcu``, its
+    windows' maxima in microseconds of the target's clock, back to cycles: exact, a float32 microsecond
+    figure of a tick under 2^24 cycles rounds back to its integer)."""
+    reports = [t for t in timing if str(t.task_name).rstrip("\0") == "mcu"]
+    if not reports or not kernels.startswith("mcu:"):
+        return
+    from .mcu.targets import load_target
+    target = load_target(kernels.split(":", 1)[1])
+    traj.mcu_cycles_max_reported = int(round(max(t.exec_max_us for t in reports) * target.clock_hz / 1e6))
+    traj.mcu_budget_cycles = int(target.budget_cycles)
 
 
 def _fly(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: float, params, plan,

@@ -358,6 +358,20 @@ class Processor:
         """The estimator's share of each tick in :attr:`cycles` (0 on the truth state source)."""
         return np.asarray(self._est_ticks, dtype=np.int64)
 
+    @property
+    def ticks(self) -> int:
+        """Firmware ticks counted so far."""
+        return len(self._ticks)
+
+    def cycles_since(self, index: int) -> np.ndarray:
+        """Cycles of the ticks from ``index`` on (what a report window needs, without copying the whole run)."""
+        return np.asarray(self._ticks[index:], dtype=np.int64)
+
+    @property
+    def clock_hz(self) -> int:
+        """The target's core clock."""
+        return int(self.target.clock_hz)
+
     def clear(self) -> None:
         """Forget the recorded ticks (the kernels' state is untouched)."""
         self._ticks.clear()

@@ -145,3 +145,46 @@ def test_after_a_plant_restart_the_vehicle_keeps_the_firmware_clock(bench):
     bench.state(n=5)
     veh, fw = bench.fw.vehicle, bench.fw
     assert veh.time_us == fw.now_us() > t_before        # monotonic, as the scheduler's time
+
+
+class FakeProcessor:
+    """The accounting face of the processor in the loop (lab.mcu.pil.Processor): per-tick cycles and a clock."""
+
+    clock_hz = 168_000_000
+    budget_cycles = 168_000
+
+    def __init__(self) -> None:
+        self.recorded: list[int] = []
+
+    @property
+    def ticks(self) -> int:
+        return len(self.recorded)
+
+    def cycles_since(self, index: int) -> np.ndarray:
+        return np.asarray(self.recorded[index:], dtype=np.int64)
+
+
+def test_with_the_processor_in_the_loop_load_and_timing_are_the_mcu_cycles():
+    """SYS_STATUS.load is the target's load (mean cycles over the period, per mille) and PRUNEFC_TIMING has a task
+    `mcu` whose times are the window's cycles on the target's clock; each report covers the ticks since the last."""
+    wall = ManualClock()
+    sched = Scheduler(wall)
+    sched.add("control", 1000, lambda now: None)
+    st = FirmwareStatus(max_thrust=40.0)
+    sent: list = []
+    tel = Telemetry(st, sent.append, load_airframe("paper"), sched, 7, wall)
+    tel.mcu = mcu = FakeProcessor()
+    mcu.recorded += [8_400, 16_800, 200_000]                 # the last tick over the 1 ms period
+    (status,) = tel.build(m.MAVLINK_MSG_ID_SYS_STATUS, 0)
+    assert status.load == round(1000 * (8_400 + 16_800 + 200_000) / 3 / 168_000)
+    timing = tel.build(m.MAVLINK_MSG_ID_PRUNEFC_TIMING, 0)
+    (t_mcu,) = [t for t in timing if t.task_name == "mcu"]
+    assert t_mcu.task_id == len(timing) - 1 and t_mcu.period_us == 1000
+    assert t_mcu.exec_max_us == pytest.approx(200_000 / 168.0, rel=1e-6)    # 168 cycles per microsecond
+    assert t_mcu.exec_min_us == pytest.approx(50.0, rel=1e-6)
+    assert t_mcu.runs == 3 and t_mcu.deadline_misses == 1
+    mcu.recorded += [16_800]
+    t_next = [t for t in tel.build(m.MAVLINK_MSG_ID_PRUNEFC_TIMING, 0) if t.task_name == "mcu"][0]
+    assert t_next.exec_max_us == pytest.approx(100.0, rel=1e-6) and t_next.deadline_misses == 1   # a new window
+    # back to cycles exactly, as the MAVLink runner reads it
+    assert round(t_mcu.exec_max_us * mcu.clock_hz / 1e6) == 200_000

@@ -171,6 +171,13 @@ def test_the_firmware_process_flies_the_mcu_through_mavlink_lockstep():
     assert np.array_equal(mav.trajectory.position, twin.position.astype(np.float32))
     assert np.array_equal(mav.trajectory.rotor_cmd, twin.rotor_cmd)
     assert np.abs(twin.position[:, 2]).max() > 0.5, "it climbed"
+    # live accounting through the link: the firmware's PRUNEFC_TIMING `mcu` task, each 1 s window's worst tick;
+    # the same flight in process counts the same ticks, so the reported worst is at most the whole flight's
+    # and at least the first second's (a window the firmware surely reported)
+    local = runner_mavlink.inprocess_equivalent(scn, load_airframe("paper"), "adrc", "mcu:stm32f405", 2.5)
+    worst = mav.metrics["mcu_cycles_per_tick_max"]
+    assert local.mcu_cycles[:1000].max() <= worst <= local.mcu_cycles.max()
+    assert mav.metrics["mcu_load_max"] == worst / 168_000
 
 
 def test_unregistered_backend_prefix_is_an_import_error(airframe):
