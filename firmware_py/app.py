@@ -186,6 +186,7 @@ class Firmware:
         # the processor in the loop, if the core flies one: its cycles are the load SYS_STATUS reports
         self.telemetry.mcu = getattr(self.core, "kernel_backend", None)
         self.handler = GcsHandler(self, wall)
+        self.telemetry.mission_current = self.handler.mission_current_message
         #: identical warnings at most once per interval per link (and on stderr), repeats counted
         self.repeats = RepeatLimiter(wall)
         self._tlog_writer = None
@@ -474,7 +475,7 @@ class Firmware:
                                                                              s.arms, s.folds)
         veh = self.vehicle
         # the vehicle logic runs on firmware time (the core's filters on the plant's own time stamps)
-        veh.observe(now_us, pos, vel, quat)
+        veh.observe(now_us, pos, vel, quat, arms, folds)
         if not veh.state_finite:
             if not self._nonfinite_reported:
                 self._nonfinite_reported = True
@@ -502,6 +503,13 @@ class Firmware:
             for text in veh.events:
                 self.statustext(text, SEV_INFO)
             veh.events.clear()
+        if veh.mission_reached:
+            for seq in veh.mission_reached:
+                self.broadcast(_m.MAVLink_mission_item_reached_message(seq))
+            veh.mission_reached.clear()
+        if veh.mission_current_changed:
+            veh.mission_current_changed = False
+            self.broadcast(self.handler.mission_current_message())
         if veh.home_changes != self._home_reported:
             # a new home (the first state, an arm): every GCS hears it at once, as from a DO_SET_HOME
             self._home_reported = veh.home_changes
@@ -603,6 +611,8 @@ class Firmware:
                 link.counters.rx_dropped += 1
                 self.statustext(f"{msg.get_type()} dropped: internal error {type(exc).__name__}", SEV_ERROR)
         rx.clear()
+        # a lost item request of a mission upload is re-sent on the wall clock, as a GCS would time out
+        self.handler.poll_missions()
 
     def _wall_fallback(self) -> None:
         """While the plant is silent, heartbeat and SYS_STATUS go out on the wall clock (1 Hz)."""

@@ -8,7 +8,8 @@ value when refused), mode changes (``MAV_CMD_DO_SET_MODE``, the ``SET_MODE``
 message, in the link's custom-mode convention: :mod:`firmware_py.modes`),
 offboard setpoints in the local, body and global frames, ``TIMESYNC``, and what ground stations
 probe on connect: ``PING``, MAVLink-FTP (a NAK at once, :mod:`firmware_py.ftp`),
-``MISSION_REQUEST_LIST`` (an empty mission), the version messages.  The vehicle-state
+the version messages; the mission protocol (upload, download, clear, set current:
+the items and their checks are :mod:`firmware_py.mission`).  The vehicle-state
 decisions themselves are in :mod:`firmware_py.vehicle`; this module maps
 messages onto them and results onto replies (table in docs/mavlink.md).  It
 reaches the firmware only through :class:`FirmwarePort`.
@@ -24,6 +25,7 @@ from prunefc.geodesy import geodetic, ned_from_geodetic
 from prunefc.wallclock import WallClock
 
 from . import ftp
+from . import mission as MS
 from . import modes as M
 from . import vehicle as V
 from .paramstore import ParamStore
@@ -45,6 +47,7 @@ CMD_SET_MODE = _m.MAV_CMD_DO_SET_MODE
 CMD_RTL = _m.MAV_CMD_NAV_RETURN_TO_LAUNCH
 CMD_REPOSITION = _m.MAV_CMD_DO_REPOSITION
 CMD_LAND_START = _m.MAV_CMD_DO_LAND_START
+CMD_MISSION_START = _m.MAV_CMD_MISSION_START
 #: the SET_MODE message is acknowledged as ArduPilot does: a COMMAND_ACK whose command is its message id
 MSG_SET_MODE = _m.MAVLINK_MSG_ID_SET_MODE
 #: DO_REPOSITION param2 bit: switch to the guided mode (OFFBOARD here) to fly there
@@ -159,6 +162,8 @@ class GcsHandler:
         self.commands_handled = 0
         self.notice_interval_s = _STREAM_NOTICE_S
         self._last_notice: dict[str, float] = {}
+        self._upload_link: Any = None
+        self._upload_peer: tuple[int, int] = (0, 0)
         self._handlers = {
             "COMMAND_LONG": self._command_long,
             "COMMAND_INT": self._command_int,
@@ -175,6 +180,14 @@ class GcsHandler:
             "PING": self._ping,
             "FILE_TRANSFER_PROTOCOL": self._file_transfer,
             "MISSION_REQUEST_LIST": self._mission_request_list,
+            "MISSION_COUNT": self._mission_count,
+            "MISSION_ITEM_INT": self._mission_item_int,
+            "MISSION_ITEM": self._mission_item,
+            "MISSION_REQUEST_INT": self._mission_request,
+            "MISSION_REQUEST": self._mission_request,
+            "MISSION_CLEAR_ALL": self._mission_clear_all,
+            "MISSION_SET_CURRENT": self._mission_set_current,
+            "MISSION_ACK": self._mission_ack_received,
             # REQUEST_DATA_STREAM (MAVProxy sends it on connect) is ignored on purpose: it has no answer in
             # the protocol, and its rate groups would change every client's streams; SET_MESSAGE_INTERVAL does
         }
@@ -242,6 +255,8 @@ class GcsHandler:
             out = V.Outcome(V.DENIED, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
         elif cmd == CMD_REPOSITION:
             out = self._reposition(p, frame)
+        elif cmd == CMD_MISSION_START:
+            out = self._mission_start(p)
         elif cmd == CMD_DEFORM:
             out = veh.deform(p[0], p[1], p[2])
         elif cmd == CMD_SET_CONTROLLER:
@@ -327,6 +342,27 @@ class GcsHandler:
             return V.Outcome(V.DENIED, "reposition refused: " + why)
         yaw = None if math.isnan(p[3]) else math.radians(p[3])
         return veh.reposition((x, y, z), yaw, bool(int(flags) & REPOSITION_CHANGE_MODE), self.fw.now_us())
+
+    def _mission_start(self, p: list[float]) -> V.Outcome:
+        """MAV_CMD_MISSION_START: fly the mission from item param1 (NaN: the current item); param2 is not read."""
+        veh = self.fw.vehicle
+        first = p[0]
+        if math.isinf(first) or (not math.isnan(first) and (first != round(first) or first < 0)):
+            return V.Outcome(V.DENIED, f"mission start refused: first item {first:g} is no item number")
+        if not len(self.missions):
+            return V.Outcome(V.TEMPORARILY_REJECTED, "mission start refused: no mission")
+        if not math.isnan(first) and first >= len(self.missions):
+            return V.Outcome(V.DENIED, f"mission start refused: first item {first:g} is not in the mission "
+                                       f"of {len(self.missions)} items")
+        before = self.missions.current
+        if not math.isnan(first):
+            self.missions.current = int(first)
+        out = veh.set_mode(M.MODE_MISSION, self.fw.now_us())
+        if out.ok and out.reason.startswith("already"):
+            out = veh.start_mission(self.fw.now_us())    # already flying it: start again from the item
+        if not out.ok:
+            self.missions.current = before
+        return out
 
     def _set_home(self, p: list[float], frame: int | None) -> V.Outcome:
         """MAV_CMD_DO_SET_HOME: param1 1 = here; else latitude, longitude (params 5, 6) and altitude (param 7)."""
@@ -496,11 +532,161 @@ class GcsHandler:
             link.send(_m.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
                                                                 payload))
 
+    # --- missions --------------------------------------------------------------------------------
+    def mission_limits(self) -> MS.Limits:
+        """What a deform item may ask of this airframe, and how far from home a point may be."""
+        af = self.fw.vehicle.airframe
+        return MS.Limits(af.arm_length_min, af.arm_length_max, af.fold_min_deg, af.fold_max_deg, HOME_MAX_OFFSET_M)
+
+    @property
+    def missions(self) -> MS.MissionStore:
+        """The mission in force and the upload in progress (the vehicle's: it flies it)."""
+        return self.fw.vehicle.missions
+
+    def mission_to_local(self, lat: float, lon: float, alt: float, relative: bool) -> tuple[float, float, float]:
+        """A mission item's global point -> local NED (relative altitudes are above home)."""
+        return self.fw.vehicle.mission_to_local(lat, lon, alt, relative)
+
+    def _mission_ack(self, link, msg, result: int, mission_type: int = MS.TYPE_MISSION, reason: str = "") -> None:
+        """MISSION_ACK ``result`` to the sender of ``msg``, with a STATUSTEXT of ``reason`` when given."""
+        if reason:
+            self.fw.statustext(reason, SEV_INFO if result == MS.ACCEPTED else SEV_WARNING, link)
+        link.send(_m.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result, mission_type))
+
+    def _other_type(self, link, msg, what: str) -> bool:
+        """Fence and rally lists are not stored: True (and refused, or counted empty) when ``msg`` is about them."""
+        mt = int(getattr(msg, "mission_type", MS.TYPE_MISSION))
+        if mt == MS.TYPE_MISSION:
+            return False
+        if what == "list":
+            # an empty fence or rally list is an answer a client accepts, where a refusal reads as a failure
+            link.send(_m.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), 0, mt))
+        elif what == "clear" and mt == MS.TYPE_ALL:
+            return False                       # "clear everything": the mission is all there is
+        else:
+            self._mission_ack(link, msg, MS.UNSUPPORTED, mt, f"mission type {mt} unsupported (missions only)")
+        return True
+
     def _mission_request_list(self, link, msg) -> None:
-        # no mission storage yet: every list (mission, fence, rally) is empty, which is an answer a client
-        # accepts, where silence reads "mission request list failed"
-        link.send(_m.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                   getattr(msg, "mission_type", 0)))
+        if self._other_type(link, msg, "list"):
+            return
+        link.send(_m.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                   len(self.missions), MS.TYPE_MISSION))
+
+    def _mission_request(self, link, msg) -> None:
+        """MISSION_REQUEST_INT, and the legacy MISSION_REQUEST, answered with MISSION_ITEM_INT as PX4 does."""
+        if self._other_type(link, msg, "request"):
+            return
+        item = self.missions.item(int(msg.seq))
+        if item is None:
+            self._mission_ack(link, msg, MS.INVALID_SEQUENCE, reason=f"mission request: no item {msg.seq} "
+                                                                     f"(mission of {len(self.missions)})")
+            return
+        link.send(_m.MAVLink_mission_item_int_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), item.seq, item.frame, item.command, item.current,
+            item.autocontinue, item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
+            MS.TYPE_MISSION))
+
+    def _mission_count(self, link, msg) -> None:
+        if self._other_type(link, msg, "count"):
+            return
+        if self.fw.vehicle.mode == M.MODE_MISSION:
+            # the mission being flown is not replaced under the vehicle: switch mode, then upload
+            self._mission_ack(link, msg, MS.DENIED, reason="mission upload refused while flying the mission")
+            return
+        if self.missions.upload is not None:
+            self.fw.statustext("mission upload restarted: the previous one is abandoned", SEV_WARNING, link)
+        self._upload_link, self._upload_peer = link, (msg.get_srcSystem(), msg.get_srcComponent())
+        reply = self.missions.begin_upload(int(msg.count), self.mission_to_local, self.mission_limits(),
+                                           self._wall.monotonic())
+        self._mission_reply(link, reply)
+
+    def _mission_item_int(self, link, msg) -> None:
+        self._mission_item_in(link, msg, int(msg.x), int(msg.y))
+
+    def _mission_item(self, link, msg) -> None:
+        """The legacy float MISSION_ITEM: its x, y as MISSION_ITEM_INT would carry them."""
+        scale = MS.LOCAL_SCALE if msg.frame == MS.FRAME_LOCAL_NED else 1e7
+        x, y = _f(msg.x) * scale, _f(msg.y) * scale
+        if not (math.isfinite(x) and math.isfinite(y)) or abs(x) >= 2 ** 31 or abs(y) >= 2 ** 31:
+            self._mission_item_bad(link, msg, MS.invalid_param(5), "x or y not finite or out of range")
+            return
+        self._mission_item_in(link, msg, int(round(x)), int(round(y)))
+
+    def _mission_item_bad(self, link, msg, result: int, why: str) -> None:
+        if self.missions.upload is None:
+            return
+        self.missions.upload = None
+        self._mission_ack(link, msg, result, reason=f"mission item {msg.seq} refused: {why}")
+
+    def _mission_item_in(self, link, msg, x: int, y: int) -> None:
+        if self._other_type(link, msg, "item"):
+            return
+        if self.missions.upload is None or link is not self._upload_link:
+            return      # not asked for (a late duplicate, or another GCS): the protocol ignores it
+        item = MS.MissionItem(int(msg.seq), int(msg.frame), int(msg.command), int(msg.current),
+                              int(msg.autocontinue), _f(msg.param1), _f(msg.param2), _f(msg.param3),
+                              _f(msg.param4), x, y, _f(msg.z))
+        self._mission_reply(link, self.missions.on_item(item, self._wall.monotonic()))
+
+    def _mission_reply(self, link, reply: MS.Reply | None) -> None:
+        if reply is None:
+            return
+        ts, tc = self._upload_peer
+        if reply.request_seq is not None:
+            if reply.reason:
+                # a duplicate or skipped item: said at most once a second, as GCS retransmissions come in bursts
+                self._stream_notice("mission", reply.reason, link)
+            link.send(_m.MAVLink_mission_request_int_message(ts, tc, reply.request_seq, MS.TYPE_MISSION))
+        if reply.ack is not None:
+            if reply.reason:
+                self.fw.statustext(reply.reason, SEV_INFO if reply.ack == MS.ACCEPTED else SEV_WARNING, link)
+            link.send(_m.MAVLink_mission_ack_message(ts, tc, reply.ack, MS.TYPE_MISSION))
+            if reply.ack == MS.ACCEPTED:
+                self._mission_current(None)
+
+    def poll_missions(self) -> None:
+        """Re-request a lost upload item after the protocol's timeout (called on every GCS service)."""
+        if self.missions.upload is not None:
+            self._mission_reply(self._upload_link, self.missions.poll(self._wall.monotonic()))
+
+    def _mission_clear_all(self, link, msg) -> None:
+        if self._other_type(link, msg, "clear"):
+            return
+        if self.fw.vehicle.mode == M.MODE_MISSION:
+            self._mission_ack(link, msg, MS.DENIED, reason="mission clear refused while flying the mission")
+            return
+        self.missions.upload = None
+        self.missions.clear()
+        self._mission_ack(link, msg, MS.ACCEPTED)
+        self._mission_current(None)
+
+    def _mission_set_current(self, link, msg) -> None:
+        ok, why = self.missions.set_current(int(msg.seq))
+        if not ok:
+            self.fw.statustext(why, SEV_WARNING, link)
+            self._mission_current(link)        # the current item as it stands: what the GCS must show
+            return
+        veh = self.fw.vehicle
+        if veh.mode == M.MODE_MISSION:
+            veh.start_mission(self.fw.now_us())    # flying: go on from the new item at once
+        self._mission_current(None)
+
+    def _mission_current(self, link) -> None:
+        """MISSION_CURRENT now: to ``link``, or to every GCS when None."""
+        msg = self.mission_current_message()
+        if link is None:
+            self.fw.broadcast(msg)
+        else:
+            link.send(msg)
+
+    def mission_current_message(self):
+        """MISSION_CURRENT of the mission in force (telemetry streams it)."""
+        return _m.MAVLink_mission_current_message(self.missions.current, len(self.missions))
+
+    def _mission_ack_received(self, link, msg) -> None:
+        # a GCS's MISSION_ACK ends its download: the vehicle keeps no download state, so nothing to do
+        return
 
     # --- time --------------------------------------------------------------------------------------
     def _timesync(self, link, msg) -> None:

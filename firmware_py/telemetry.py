@@ -63,6 +63,7 @@ DEFAULT_INTERVALS_US: dict[str, int] = {
     "GPS_RAW_INT": 200_000,
     "HOME_POSITION": 2_000_000,    # also sent at once on every change of home, and on request
     "GPS_GLOBAL_ORIGIN": 0,        # never changes: on request (0 = off until SET_MESSAGE_INTERVAL)
+    "MISSION_CURRENT": 1_000_000,  # also sent at once on every change of mission or current item
 }
 
 #: sensors bits of SYS_STATUS we report (MAV_SYS_STATUS_SENSOR)
@@ -117,6 +118,8 @@ class Telemetry:
         self._load_task = load_task
         #: the processor in the loop (``core.kernel_backend`` of an ``mcu:TARGET`` core), or None
         self.mcu = None
+        #: builds MISSION_CURRENT of the mission in force (the GCS handler builds it from the vehicle's store)
+        self.mission_current: Callable[[], Any] | None = None
         self._mcu_timing_window, self._mcu_load_window = _TickWindow(), _TickWindow()
         self._mcu_misses = 0
         self._sysid = int(sysid)
@@ -403,6 +406,9 @@ class Telemetry:
         lat, lon, alt = geodetic(0.0, 0.0, 0.0)
         return [_m.MAVLink_gps_global_origin_message(_deg_e7(lat), _deg_e7(lon), _clip_i32(alt * 1000.0), now_us)]
 
+    def _build_mission_current(self, now_us: int) -> list:
+        return [] if self.mission_current is None else [self.mission_current()]
+
     def _build_prunefc_timing(self, now_us: int) -> list:
         out = []
         summaries = self._timing.summaries()
@@ -447,8 +453,9 @@ class Telemetry:
         """AUTOPILOT_VERSION: what is implemented, the package version, a uid stable for this airframe and sysid.
 
         Declared: MAVLink 2; parameters as C-cast floats (an INT32 travels as the float of its value);
-        offboard local-NED position and attitude targets; COMMAND_INT.  Not declared: MISSION_INT and
-        the mission protocol, FTP (it is answered with a NAK), terrain, flight termination."""
+        offboard local-NED position and attitude targets; COMMAND_INT; MISSION_INT (the mission protocol with
+        MISSION_ITEM_INT).  Not declared: MISSION_FLOAT (a legacy MISSION_REQUEST is answered with
+        MISSION_ITEM_INT, as PX4 does), FTP (it is answered with a NAK), terrain, flight termination."""
         major, minor, patch = _version_numbers(PACKAGE_VERSION)
         sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF   # FIRMWARE_VERSION_TYPE_OFFICIAL
         return _m.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, list(b"prunefc\0"), [0] * 8, [0] * 8,
@@ -480,7 +487,8 @@ class _TickWindow:
 CAPABILITIES = (_m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | _m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | _m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | _m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+                | _m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | _m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | _m.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
 
 
 def _package_version() -> str:

@@ -31,6 +31,9 @@ Decisions (docs/mavlink.md, "Vehicle logic"):
 - *Velocity setpoints*: the core tracks positions, so a velocity target moves
   the position target at that velocity every control tick (1 kHz); a velocity
   target older than ``OFF_VEL_TOUT`` stops the motion (hold where the target is).
+- *Mission*: the stored mission (:mod:`firmware_py.mission`) is flown in MISSION by
+  :mod:`firmware_py.auto`, its targets moving at ``MIS_SPEED`` (or a DO_CHANGE_SPEED) and
+  checked against the geofence; a final land or return hands over to LAND or RTL, else it holds.
 - *Return to launch*: climb to ``RTL_ALT`` above home if lower, fly to over home,
   land; the target moves at ``RTL_SPEED`` along each leg, and a leg ends when the
   vehicle is within ``RTL_REACHED_M`` of its end and nearly still.
@@ -40,6 +43,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware_py import auto as A
+from firmware_py import mission as MS
 from firmware_py import modes as M
 from firmware_py.params import Param
 from prunefc.attitude import euler_from_quaternion
@@ -47,13 +52,14 @@ from prunefc.conventions import (  # HEARTBEAT custom_mode values: one definitio
     MODE_ATTITUDE,
     MODE_IDLE,
     MODE_LAND,
-    MODE_MISSION,  # noqa: F401 - re-exported with the others
+    MODE_MISSION,
     MODE_NAMES,  # noqa: F401 - re-exported: firmware_py.vehicle.MODE_* name the vehicle's modes
     MODE_OFFBOARD,
     MODE_POSITION,
     MODE_RTL,
     MODE_TAKEOFF,
 )
+from prunefc.geodesy import geodetic, ned_from_geodetic
 from prunefc.wallclock import WallClock
 
 # MAV_RESULT values (common.xml)
@@ -94,6 +100,12 @@ FIRMWARE_PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("RTL_SPEED", 1.0, 0.1, 10.0, "m/s", "return to launch: speed of the target along the climb and the way home",
           "fw.rtl_speed"),
     Param("OFF_VEL_TOUT", 0.5, 0.05, 10.0, "s", "offboard velocity target older than this -> hold", "fw.off_vel_tout"),
+    Param("MIS_SPEED", 1.0, 0.1, 10.0, "m/s", "mission: speed of the target along a leg until a DO_CHANGE_SPEED",
+          "fw.mis_speed"),
+    Param("MIS_ACC_RAD", 0.3, 0.05, 100.0, "m", "mission: waypoint acceptance radius when the item's param2 is 0",
+          "fw.mis_acc_rad"),
+    Param("MIS_DFM_TOUT", 10.0, 0.5, 120.0, "s", "mission: a deform item goes on after this if the arms lag",
+          "fw.mis_dfm_tout"),
 )}
 
 _GROUND_SPEED = 0.3      # m/s: slower than this near home counts as on the ground
@@ -179,6 +191,13 @@ class Vehicle:
         self.att_sp_us = 0
         self.failsafes = 0
         self._nonfinite_since: int | None = None
+        # the stored mission (the GCS handler uploads it) and the run through it while in MISSION
+        self.missions = MS.MissionStore()
+        self.flight: A.MissionFlight | None = None
+        #: items done (MISSION_ITEM_REACHED) and whether the current item moved, drained by the app
+        self.mission_reached: list[int] = []
+        self.mission_current_changed = False
+        self._arms_meas: tuple = ((0.0,) * 4, (0.0,) * 4)
 
     # --- parameters ---------------------------------------------------------------------------
     def get_param(self, name: str) -> float:
@@ -201,8 +220,11 @@ class Vehicle:
         return (self.height() < self.values["LND_HEIGHT"]
                 and vx * vx + vy * vy + vz * vz < _GROUND_SPEED * _GROUND_SPEED)
 
-    def observe(self, time_us: int, pos, vel, quat) -> None:
-        """Take the latest plant state (called by the control task before the core's tick)."""
+    def observe(self, time_us: int, pos, vel, quat, arms=None, folds=None) -> None:
+        """Take the latest plant state (called by the control task before the core's tick); ``arms`` and
+        ``folds`` (measured lengths m, folds rad) tell a mission's deform item when the arms got there."""
+        if arms is not None and folds is not None:
+            self._arms_meas = (arms, folds)
         p = pos.tolist() if hasattr(pos, "tolist") else [float(v) for v in pos]
         v = vel.tolist() if hasattr(vel, "tolist") else [float(x) for x in vel]
         q = quat.tolist() if hasattr(quat, "tolist") else [float(x) for x in quat]
@@ -226,6 +248,8 @@ class Vehicle:
             self._check_failsafes(time_us, q)
         if self.armed and self.mode == MODE_OFFBOARD and self._velocity_active():
             self._velocity_step(time_us)
+        if self.armed and self.mode == MODE_MISSION and self.flight is not None:
+            self._mission_step(time_us)
 
     @property
     def yaw(self) -> float:
@@ -451,7 +475,7 @@ class Vehicle:
         sp_to = self.values["FS_SP_TIMEOUT"]
         fresh = self.mode == MODE_ATTITUDE and (sp_to <= 0.0 or now_us - self.att_sp_us <= sp_to * 1e6)
         return M.Facts(armed=self.armed, on_ground=self.have_state and self.on_ground()
-                       and self.mode != MODE_TAKEOFF, attitude_stream=fresh)
+                       and self.mode != MODE_TAKEOFF, attitude_stream=fresh, has_mission=len(self.missions) > 0)
 
     def set_mode(self, requested: int, now_us: int) -> Outcome:
         """MAV_CMD_DO_SET_MODE / SET_MODE: enter ``requested`` if the mode machine allows it now."""
@@ -469,14 +493,69 @@ class Vehicle:
         if requested == MODE_POSITION:
             self._hold_here()
             return Outcome(ACCEPTED)
+        if requested == MODE_MISSION:
+            return self.start_mission(now_us)
         if requested == MODE_OFFBOARD:
             # from a plan of the firmware's own (takeoff, land, return) the vehicle stops where it is;
             # from a hold it keeps its target, which a setpoint stream then moves
-            if self.mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL):
+            if self.mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL, MODE_MISSION):
                 self._hold_here()
             self.mode = MODE_OFFBOARD     # a landing's LANDING state is re-detected on the next tick
             return Outcome(ACCEPTED)
         return Outcome(DENIED, f"mode {M.name(requested)} cannot be entered")   # the machine allows no other
+
+    # --- missions (firmware_py.auto flies them) ----------------------------------------------------
+    def mission_to_local(self, lat: float, lon: float, alt: float, relative: bool) -> tuple[float, float, float]:
+        """A mission item's global point -> local NED (relative altitudes are above home)."""
+        if relative:
+            alt = alt + geodetic(*self.home)[2]
+        return ned_from_geodetic(lat, lon, alt)
+
+    def start_mission(self, now_us: int) -> Outcome:
+        """Mode MISSION: fly the stored mission from its current item (on the ground: that must be a takeoff)."""
+        if not self.armed:
+            return Outcome(TEMPORARILY_REJECTED, "mission refused: disarmed")
+        if not len(self.missions):
+            return Outcome(TEMPORARILY_REJECTED, "mission refused: no mission")
+        first = self.missions.items[self.missions.current]
+        if self.mode != MODE_TAKEOFF and self.on_ground() and first.command != MS.NAV_TAKEOFF:
+            return Outcome(TEMPORARILY_REJECTED, f"mission refused: on the ground, and item "
+                                                 f"{self.missions.current} is no takeoff")
+        self._stop_velocity()
+        self.rtl_leg = 0
+        self.target_pos = self.pos if self.on_ground() else self.target_pos
+        self.flight = A.MissionFlight(self.missions.items, self.missions.current, self.mission_to_local,
+                                      self.values["MIS_SPEED"], self.values["MIS_ACC_RAD"],
+                                      self.values["MIS_DFM_TOUT"])
+        self.mode = MODE_MISSION
+        self.events.append(f"mission started at item {self.missions.current} of {len(self.missions)}")
+        return Outcome(ACCEPTED)
+
+    def mission_target(self, pos: tuple[float, float, float]) -> None:
+        """The mission moves the position target (yaw kept)."""
+        self.target_pos = (float(pos[0]), float(pos[1]), float(pos[2]))
+        self.core.set_position_target(*self.target_pos, self.target_yaw)
+
+    def _mission_step(self, now_us: int) -> None:
+        fl = self.flight
+        fl.step(self, now_us, *self._arms_meas)
+        if fl.events:
+            self.events.extend(fl.events)
+            fl.events.clear()
+        if fl.reached:
+            self.mission_reached.extend(fl.reached)
+            fl.reached.clear()
+        if fl.seq != self.missions.current and 0 <= fl.seq < len(self.missions):
+            self.missions.current = fl.seq
+            self.mission_current_changed = True
+        if fl.finished is not None:
+            self.flight = None
+            if fl.finished == A.LAND:
+                self.land(now_us)
+            elif fl.finished == A.RTL:
+                self.return_to_launch(now_us)
+            else:
+                self._hold_here()
 
     def return_to_launch(self, now_us: int) -> Outcome:
         """MAV_CMD_NAV_RETURN_TO_LAUNCH / mode RTL: climb to RTL_ALT if lower, fly over home, land."""

@@ -65,8 +65,10 @@ def _add_commands(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     p.add_argument("--rate", type=float, default=2.0, help="lines per wall second (default 2)")
     p = sub.add_parser("status", help="print one telemetry line and exit")
-    p = sub.add_parser("mission", help="run a file of these commands, one per line ('#' comments)")
-    p.add_argument("file")
+    p = sub.add_parser("mission", help="FILE: run a file of these commands, one per line ('#' comments); "
+                                       "upload FILE | download FILE | start [FILE]: the vehicle's mission as a "
+                                       "QGC WPL 110 file (MAVProxy's wp load/save format)")
+    p.add_argument("words", nargs="+", metavar="[upload|download|start] FILE")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -192,6 +194,27 @@ class _Runner:
             self.say(f"loaded {len(wanted)} parameters from {a.file}")
 
     def do_mission(self, a) -> None:
+        # a Namespace with only ``file`` (the command-file form, as callers built it before the verbs) still works
+        action, file = _mission_words(getattr(a, "words", None) or [a.file])
+        if action == "script":
+            self._mission_script(file)
+            return
+        from .waypoints import read_waypoints, write_waypoints
+        if action == "download":
+            items = self.v.mission_download()
+            write_waypoints(file, items)
+            self.say(f"downloaded {len(items)} mission items to {file}")
+            return
+        if file is not None:
+            items = read_waypoints(file)
+            self.v.mission_upload(items)
+            self.say(f"uploaded {len(items)} mission items from {file}")
+        if action == "start":
+            self.v.mission_start()
+            self.say("mission started")
+
+    def _mission_script(self, file: str) -> None:
+        a = argparse.Namespace(file=file)
         parser = _mission_parser()
         lines = Path(a.file).read_text().splitlines()
         steps = []
@@ -215,12 +238,29 @@ class _Runner:
         self.say(f"mission {a.file}: {len(steps)} steps done")
 
 
+def _mission_words(words: list[str]) -> tuple[str, str | None]:
+    """``mission`` arguments -> (action, file): "script" FILE, "upload" FILE, "download" FILE, "start" [FILE]."""
+    if len(words) == 1 and words[0] not in ("upload", "download", "start"):
+        return "script", words[0]
+    if words[0] in ("upload", "download") and len(words) == 2:
+        return words[0], words[1]
+    if words[0] == "start" and len(words) <= 2:
+        return "start", words[1] if len(words) == 2 else None
+    raise ValueError("mission: FILE, or upload FILE, download FILE, start [FILE]")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns 0 on success, 1 on refusal/timeout, 2 on bad usage."""
     args = build_parser().parse_args(argv)
-    if args.cmd == "mission" and not Path(args.file).is_file():
-        print(f"prunefc gcs: mission file {args.file} not found", file=sys.stderr)
-        return 2
+    if args.cmd == "mission":
+        try:
+            action, file = _mission_words(args.words)
+        except ValueError as exc:
+            print(f"prunefc gcs: {exc}", file=sys.stderr)
+            return 2
+        if action != "download" and file is not None and not Path(file).is_file():
+            print(f"prunefc gcs: mission file {file} not found", file=sys.stderr)
+            return 2
     key = None
     if args.signing_key:
         from prunefc.signing import load_signing_key

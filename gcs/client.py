@@ -141,6 +141,27 @@ class Vehicle:
         """Wait for the autopilot's HEARTBEAT; returns (system, component) and targets them from now on."""
         return self.link.wait_heartbeat(timeout)
 
+    # -- missions (gcs.mission; files: gcs.waypoints)
+    @property
+    def mission(self):
+        """The mission protocol on this connection (made on first use)."""
+        if getattr(self, "_mission", None) is None:
+            from .mission import MissionProtocol
+            self._mission = MissionProtocol(self)
+        return self._mission
+
+    def mission_upload(self, items: list, timeout: float = 30.0) -> None:
+        """Upload ``items`` (:class:`gcs.waypoints.Waypoint`) as the vehicle's mission."""
+        self.mission.upload(items, timeout)
+
+    def mission_download(self, timeout: float = 30.0) -> list:
+        """The vehicle's mission as :class:`gcs.waypoints.Waypoint` items."""
+        return self.mission.download(timeout)
+
+    def mission_start(self, first: int = 0) -> None:
+        """Fly the uploaded mission from item ``first`` (MAV_CMD_MISSION_START)."""
+        self.mission.start(first)
+
     # -- commands
     def command(self, command: int, *params: float, timeout: float | None = None, check: bool = True,
                 retries: int = 3) -> int:

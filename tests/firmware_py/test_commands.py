@@ -3,7 +3,9 @@
 One table (``CASES``) lists, for every command (``COMMAND_LONG`` and, for the
 same cases, ``COMMAND_INT``) and every setpoint message (``SET_POSITION_TARGET_LOCAL_NED``,
 ``SET_POSITION_TARGET_GLOBAL_INT``, ``SET_ATTITUDE_TARGET``, ``PRUNEFC_DEFORM_SETPOINT``, ``PARAM_SET``,
-``SET_MODE``), each field
+``SET_MODE``) and every mission protocol message (``MISSION_COUNT``, ``MISSION_ITEM_INT``, ``MISSION_ITEM``,
+``MISSION_REQUEST_INT``, ``MISSION_REQUEST``, ``MISSION_CLEAR_ALL``, ``MISSION_SET_CURRENT``: bad seq, NaN and
+infinite parameters, unknown commands and frames, impossible latitudes and longitudes, too many items), each field
 set to NaN, +inf, -inf and out of its documented range, and the wrong-state
 requests (arm while falling, takeoff while disarmed or flying, disarm or a
 controller change in flight, setpoints beyond the geofence or during a landing
@@ -38,7 +40,8 @@ ACC, TMP, DEN, UNS = (m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_TEMPORARILY_REJECTED, 
 POS_MASK = 0b0000100111111000      # position + yaw, ignore velocity/acceleration/yaw rate
 VEL_MASK = 0b0000110111000111      # velocity only
 ATT_MASK = 0b111                   # attitude + thrust, ignore body rates
-STATES = ("no_state", "ground", "ground_armed", "airborne", "falling", "folded", "landing", "returning")
+STATES = ("no_state", "ground", "ground_armed", "airborne", "falling", "folded", "landing", "returning",
+          "with_mission")
 
 
 @dataclass
@@ -47,9 +50,10 @@ class Case:
 
     name: str
     state: str
-    kind: str                       # "cmd", "pos", "gpos", "att", "deform", "param", "mode"
+    kind: str                       # "cmd", "pos", "gpos", "att", "deform", "param", "mode", "mission"
     args: tuple
-    result: int | None              # MAV_RESULT for commands and SET_MODE; None for setpoints/parameters (no ACK)
+    result: int | None              # MAV_RESULT for commands and SET_MODE, MAV_MISSION_RESULT of the MISSION_ACK
+                                    # for missions; None for setpoints/parameters (and mission inputs without ACK)
     words: tuple[str, ...] = field(default_factory=tuple)   # every one must appear in one STATUSTEXT
     long_only: bool = False         # COMMAND_INT reads the point from x, y, z in its frame: another case
 
@@ -120,7 +124,13 @@ def _command_cases() -> list[Case]:
     field_cases("reposition", rpos, "airborne", base_rpos, 1, (*BAD_FLOATS, -1.0, 0.5), DEN, ("reposition", "flags"))
     field_cases("reposition", rpos, "airborne", base_rpos, 3, (INF, -INF), DEN, ("reposition", "yaw"))
     rtl = m.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    mst = m.MAV_CMD_MISSION_START
+    field_cases("mission_start", mst, "with_mission", (0, 0), 0, (INF, -INF, -1.0, 1.5), DEN,
+                ("mission start refused", "no item number"))
+    field_cases("mission_start", mst, "with_mission", (0, 0), 0, (2.0, 99.0), DEN, ("not in the mission",))
     out += [
+        Case("mission_start.no-mission", "ground_armed", "cmd", (mst, NAN, 0), TMP, ("no mission",)),
+        Case("mission_start.disarmed", "with_mission", "cmd", (mst, 0, 0), TMP, ("MISSION", "disarmed")),
         Case("set_mode.no-plant-state", "no_state", "cmd", (mode, *base_mode), TMP, ("no finite state",)),
         Case("set_mode.offboard.disarmed", "ground", "cmd", (mode, *base_mode), TMP, ("OFFBOARD", "disarmed")),
         Case("set_mode.land.disarmed", "ground", "cmd", (mode, 1, 4, 6), TMP, ("LAND", "disarmed")),
@@ -283,8 +293,76 @@ def _setpoint_cases() -> list[Case]:
     return out
 
 
+def _mission_cases() -> list[Case]:
+    """Mission protocol inputs made bad, each sent after a MISSION_COUNT of 2 where it is an upload item.
+
+    The bench holds a mission of two items (state ``with_mission``): every refusal must leave it whole."""
+    from prunefc.geodesy import HOME_LAT_DEG, HOME_LON_DEG
+    lat7, lon7 = int(HOME_LAT_DEG * 1e7), int(HOME_LON_DEG * 1e7)
+    rel, msn = m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, m.MAV_FRAME_MISSION
+    wp, loiter, dfm = m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_LOITER_TIME, m.MAV_CMD_PRUNEFC_DEFORM
+    count = m.MAVLink_mission_count_message(1, 1, 2, 0)
+
+    def item(seq=0, cmd=wp, frame=rel, p=(0.0, 0.0, 0.0, 0.0), x=lat7 + 100, y=lon7 + 100, z=4.0):
+        return m.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, *p, x, y, z, 0)
+
+    out: list[Case] = []
+
+    def add(name, msgs, result, words):
+        out.append(Case(f"mission.{name}", "with_mission", "mission", tuple(msgs), result, words))
+
+    inv = m.MAV_MISSION_INVALID_PARAM1
+    add("unknown-command", (count, item(cmd=31999)), m.MAV_MISSION_UNSUPPORTED, ("31999", "unsupported"))
+    add("frame=8", (count, item(frame=8)), m.MAV_MISSION_UNSUPPORTED_FRAME, ("frame 8",))
+    for i in range(4):
+        for v in (INF, -INF):
+            p = [0.0] * 4
+            p[i] = v
+            add(f"waypoint.p{i + 1}={_fmt(v)}", (count, item(p=tuple(p))), inv + i, (f"param{i + 1}", "infinite"))
+    for v in (NAN, -1.0, 4000.0):
+        add(f"loiter.p1={_fmt(v)}", (count, item(cmd=loiter, p=(v, 0, 0, 0))), inv, ("loiter time",))
+    for v in (-1.0, 1e6):
+        add(f"waypoint.hold={_fmt(v)}", (count, item(p=(v, 0, 0, 0))), inv, ("hold time",))
+    for v in BAD_FLOATS:
+        add(f"waypoint.z={_fmt(v)}", (count, item(z=v)), inv + 6, ("altitude", "not finite"))
+    add("lat=95", (count, item(x=95 * 10 ** 7)), inv + 4, ("latitude", "outside"))
+    add("lat=-91", (count, item(x=-91 * 10 ** 7)), inv + 4, ("latitude", "outside"))
+    add("lon=190", (count, item(y=190 * 10 ** 7)), inv + 5, ("longitude", "outside"))
+    add("point-100km", (count, item(x=lat7 + 9 * 10 ** 6)), inv + 4, ("km from home",))
+    for v in (NAN, 5.0, -1.0, 1.5):
+        add(f"deform.arm={_fmt(v)}", (count, item(cmd=dfm, frame=msn, p=(v, 0.2, 0, 0))), inv, ("arm",))
+    add("deform.length=0.3", (count, item(cmd=dfm, frame=msn, p=(1, 0.3, NAN, 0))), inv + 1, ("length", "outside"))
+    add("deform.fold=60", (count, item(cmd=dfm, frame=msn, p=(1, NAN, 60.0, 0))), inv + 2, ("fold", "outside"))
+    add("deform.neither", (count, item(cmd=dfm, frame=msn, p=(1, NAN, NAN, 0))), inv + 1, ("neither",))
+    add("speed=50", (count, item(cmd=m.MAV_CMD_DO_CHANGE_SPEED, frame=msn, p=(1, 50.0, -1, 0))), inv + 1,
+        ("speed", "outside"))
+    legacy = m.MAVLink_mission_item_message(1, 1, 0, m.MAV_FRAME_GLOBAL_RELATIVE_ALT, wp, 0, 1, 0, 0, 0, 0, NAN,
+                                            HOME_LON_DEG, 4.0)
+    add("legacy-item.x=nan", (count, legacy), inv + 4, ("not finite",))
+    # the wrong seq is ignored and the expected one asked for again (the protocol's rule): no ACK, a reason
+    add("item.seq=1-first", (count, item(seq=1)), None, ("out of sequence", "expected 0"))
+    add("item.seq=65535", (count, item(seq=65535)), None, ("out of sequence",))
+    add("count-too-large", (m.MAVLink_mission_count_message(1, 1, 65535, 0),), m.MAV_MISSION_NO_SPACE,
+        ("65535", "at most"))
+    add("count.fence", (m.MAVLink_mission_count_message(1, 1, 2, m.MAV_MISSION_TYPE_FENCE),),
+        m.MAV_MISSION_UNSUPPORTED, ("mission type 1",))
+    add("clear.rally", (m.MAVLink_mission_clear_all_message(1, 1, m.MAV_MISSION_TYPE_RALLY),),
+        m.MAV_MISSION_UNSUPPORTED, ("mission type 2",))
+    for kind, make in (("request_int", m.MAVLink_mission_request_int_message),
+                       ("request", m.MAVLink_mission_request_message)):
+        for seq in (2, 65535):
+            add(f"{kind}.seq={seq}", (make(1, 1, seq, 0),), m.MAV_MISSION_INVALID_SEQUENCE, ("no item", str(seq)))
+        add(f"{kind}.fence", (make(1, 1, 0, m.MAV_MISSION_TYPE_FENCE),), m.MAV_MISSION_UNSUPPORTED,
+            ("mission type 1",))
+    for seq in (2, 65535):
+        add(f"set_current.seq={seq}", (m.MAVLink_mission_set_current_message(1, 1, seq),), None,
+            ("set current", str(seq)))
+    return out
+
+
 COMMAND_CASES = _command_cases()
 SETPOINT_CASES = _setpoint_cases()
+MISSION_CASES = _mission_cases()
 
 
 # --- benches, one per state (refusals change nothing, so a bench serves every case of its state) ---------
@@ -298,7 +376,8 @@ def benches(tmp_path_factory):
             {"no_state": lambda: None, "ground": lambda: b.on_ground(armed=False),
              "ground_armed": lambda: b.on_ground(armed=True), "airborne": b.airborne, "falling": b.falling,
              "folded": lambda: _fold_three(b), "landing": lambda: _airborne_then(b, m.MAV_CMD_NAV_LAND),
-             "returning": lambda: _airborne_then(b, m.MAV_CMD_NAV_RETURN_TO_LAUNCH)}[state]()
+             "returning": lambda: _airborne_then(b, m.MAV_CMD_NAV_RETURN_TO_LAUNCH),
+             "with_mission": lambda: _with_mission(b)}[state]()
             made[state] = b
         return made[state]
 
@@ -320,9 +399,22 @@ def _airborne_then(b: Bench, cmd: int) -> None:
     assert ack.result == ACC
 
 
+def _with_mission(b: Bench) -> None:
+    from prunefc.geodesy import HOME_LAT_DEG, HOME_LON_DEG
+    b.on_ground(armed=False)
+    b.send(m.MAVLink_mission_count_message(1, 1, 2, 0))
+    for seq in (0, 1):
+        out = b.send(m.MAVLink_mission_item_int_message(1, 1, seq, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                        m.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                                                        int(HOME_LAT_DEG * 1e7) + seq, int(HOME_LON_DEG * 1e7), 3.0,
+                                                        0))
+    assert [a.type for a in out if a.get_type() == "MISSION_ACK"] == [m.MAV_MISSION_ACCEPTED]
+
+
 def _full_snapshot(b: Bench) -> tuple:
     tel = tuple((k, st.interval_us) for k, st in sorted(b.fw.telemetry.streams.items()))
-    return b.snapshot() + (tel,)
+    ms = b.fw.handler.missions
+    return b.snapshot() + (tel, ms.items, ms.current)
 
 
 def _send_setpoint(b: Bench, case: Case) -> list:
@@ -403,22 +495,47 @@ def test_bad_setpoint_or_parameter_is_refused_with_its_reason_and_changes_nothin
         assert b.fw.vehicle.deform_refused      # DEFORM_STATUS says REFUSED
 
 
+@pytest.mark.parametrize("case", MISSION_CASES, ids=str)
+def test_bad_mission_input_is_refused_with_its_result_and_reason_and_keeps_the_mission(benches, case):
+    b = benches(case.state)
+    before = _full_snapshot(b)
+    out = []
+    for msg in case.args:
+        out += b.send(msg)
+    found = texts(out)
+    assert _has_reason(found, case.words), found
+    acks = [x for x in out if x.get_type() == "MISSION_ACK"]
+    if case.result is None:
+        assert not acks
+    else:
+        assert [x.type for x in acks] == [case.result], (acks, found)
+        assert acks[0].target_system == 255 and acks[0].target_component == 190
+    assert not [x for x in out if x.get_type() == "COMMAND_ACK"]
+    assert _full_snapshot(b) == before
+    b.fw.handler.missions.upload = None          # the next case starts without an upload in progress
+
+
 def test_the_catalogue_covers_every_input_the_firmware_acts_on(benches):
     """Each message type the handler acts on, and each command it implements, has bad-input rows."""
     # no state, no fields to abuse; the FTP server's junk payloads are tests/firmware_py/test_connect.py's
     acted_on = set(benches("ground").fw.handler._handlers) - {"HEARTBEAT", "TIMESYNC", "PARAM_REQUEST_LIST",
                                                                "PARAM_REQUEST_READ", "PING", "MISSION_REQUEST_LIST",
-                                                               "FILE_TRANSFER_PROTOCOL"}
+                                                               "FILE_TRANSFER_PROTOCOL",
+                                                               # a GCS's MISSION_ACK ends a download: no fields
+                                                               # acted on
+                                                               "MISSION_ACK"}
     covered = {"COMMAND_LONG", "COMMAND_INT"} | {{"pos": "SET_POSITION_TARGET_LOCAL_NED",
                                                   "gpos": "SET_POSITION_TARGET_GLOBAL_INT",
                                                   "att": "SET_ATTITUDE_TARGET", "deform": "PRUNEFC_DEFORM_SETPOINT",
                                                   "param": "PARAM_SET", "mode": "SET_MODE"}[c.kind]
                                                  for c in SETPOINT_CASES}
+    covered |= {x.get_type() for c in MISSION_CASES for x in c.args}
     assert acted_on == covered
     cmds = {c.args[0] for c in COMMAND_CASES}
     assert {m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND, m.MAV_CMD_PRUNEFC_DEFORM,
             m.MAV_CMD_PRUNEFC_SET_CONTROLLER, m.MAV_CMD_REQUEST_MESSAGE, m.MAV_CMD_SET_MESSAGE_INTERVAL,
-            m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_DO_REPOSITION} <= cmds
+            m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_DO_REPOSITION,
+            m.MAV_CMD_MISSION_START} <= cmds
     assert len(COMMAND_CASES) * 2 + len(SETPOINT_CASES) >= 240
 
 
