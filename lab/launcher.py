@@ -100,6 +100,7 @@ class StackConfig:
 
     lockstep: bool = True
     speed: float = 1.0
+    pace: float = 0.0                # lockstep at most this many times real time (0: unpaced)
     hil_port: int = 0
     control_port: int = 0
     gcs_port: int = 0                      # firmware's GCS link (QGC / MAVProxy side)
@@ -162,7 +163,8 @@ class Stack:
         """The simulator's command line."""
         c = self.cfg
         cmd = [sys.executable, "-m", "sim_bridge", "--port", str(c.hil_port), "--control-port", str(c.control_port)]
-        cmd += ["--lockstep"] if c.lockstep else ["--realtime", "--speed", str(c.speed)]
+        cmd += (["--lockstep"] + (["--pace", str(c.pace)] if c.pace > 0 else [])) if c.lockstep \
+            else ["--realtime", "--speed", str(c.speed)]
         if c.sim_tlog:
             cmd += ["--tlog", c.sim_tlog, "--tlog-every", str(c.sim_tlog_every)]
         if c.quiet:

@@ -29,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--realtime", dest="lockstep", action="store_false",
                       help="step on the wall clock (see --speed), holding the latest commands")
     ap.add_argument("--speed", type=float, default=1.0, help="real-time factor in --realtime mode (default 1)")
+    ap.add_argument("--pace", type=float, default=0.0, metavar="K",
+                    help="in --lockstep mode, run at most K times real time (default 0: as fast as the firmware "
+                         "answers); the trajectory is the same, an idle session spends less CPU")
     ap.add_argument("--airframe", default="paper", help="airframe name or TOML file (default paper)")
     ap.add_argument("--backend", choices=("c", "python"), default="c", help="plant backend (default c)")
     ap.add_argument("--seed", type=int, default=None, help="turbulence seed (default: world file's, else 0)")
@@ -100,7 +103,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from .hil import HilConfig, HilServer, make_plant, make_sensors
 
-    cfg = HilConfig(host=args.host, port=args.port, lockstep=args.lockstep, speed=args.speed,
+    if not (args.pace >= 0 and args.pace < float("inf")):
+        print(f"prunefc sim: --pace must be a finite number >= 0, got {args.pace}", file=sys.stderr)
+        return 2
+    cfg = HilConfig(host=args.host, port=args.port, lockstep=args.lockstep, speed=args.speed, pace=args.pace,
                     watchdog_s=args.watchdog, on_silence=args.on_silence,
                     control_port=None if args.control_port < 0 else args.control_port,
                     duration_s=args.duration, tlog=args.tlog, tlog_every=max(1, args.tlog_every),

@@ -83,6 +83,9 @@ class HilConfig:
     port: int = 4560
     lockstep: bool = True
     speed: float = 1.0
+    #: lockstep at most this many times real time (0: as fast as the firmware answers); the trajectory is the
+    #: same either way, pacing only spends less CPU on a session a person or a slow client drives
+    pace: float = 0.0
     watchdog_s: float = 2.0
     on_silence: str = "hold"
     control_port: int | None = 4561   # UDP; None = no control port; 0 = any free port
@@ -531,9 +534,28 @@ class HilServer:
                 n += 1
                 if not n & 31:
                     self._poll_control()
+                    if self.cfg.pace > 0:
+                        self._pace()
         finally:
             if self.conn is conn:
                 conn.setblocking(False)
+
+    _pace_anchor: tuple[float, int] | None = None
+
+    def _pace(self) -> None:
+        """Sleep so that plant time runs at most ``pace`` times the wall clock; a plant that fell behind (a hold,
+        a slow firmware) is not made up for in a burst: the anchor moves to now."""
+        now = self.wall.monotonic()
+        t_us = self.plant.time_usec
+        if self._pace_anchor is None:
+            self._pace_anchor = (now, t_us)
+            return
+        wall0, t0 = self._pace_anchor
+        due = wall0 + (t_us - t0) * 1e-6 / self.cfg.pace
+        if due > now:
+            self.wall.sleep(min(due - now, 0.05))
+        elif now - due > 0.1:
+            self._pace_anchor = (now, t_us)
 
     def _poll_control(self) -> None:
         """Serve the control port without blocking, and the 1 Hz peer heartbeat."""

@@ -228,6 +228,7 @@ while True:
     w.write(m.MAVLink_attitude_message(k, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav))
     w.write(long_text.pack(mav))
     if k == 2000:
+        w.flush()                  # the 4,000 records so far are the OS's: the kill can only add to them
         print("ready", flush=True)
 """
 

@@ -29,6 +29,10 @@ from prunefc.ports import free_port
 from prunefc.tlog import read_tlog
 from prunefc.wallclock import SYSTEM
 
+#: lockstep paced at 2x real time: the clients see a vehicle about as fast as a real one, and the pair spends
+#: its CPU on the flight, not on racing through the minute MAVProxy takes to start and fetch parameters
+PACE = 2.0
+
 pytestmark = [pytest.mark.processes, needs_firmware, needs_mavproxy]
 
 N_PARAMS = len(PARAMS) + len(FIRMWARE_PARAMS)
@@ -58,7 +62,7 @@ def test_mavproxy_connects_fetches_parameters_changes_modes_and_flies(tmp_path):
     from prunefc.geodesy import geodetic
     port = free_port()
     tlog = tmp_path / "firmware.tlog"
-    with running_stack(tmp_path, lockstep=True, gcs_remote=f"127.0.0.1:{port}", fw_tlog=str(tlog)), \
+    with running_stack(tmp_path, lockstep=True, pace=PACE, gcs_remote=f"127.0.0.1:{port}", fw_tlog=str(tlog)), \
             MavProxy(f"udpin:127.0.0.1:{port}", tmp_path / "mavproxy") as mp:
         assert mp.wait(r"Detected vehicle 1:1", DEADLINE_S), mp.tail()
         assert mp.wait(r"Mode POSHOLD", DEADLINE_S), mp.tail()          # disarmed: a hold on the ground

@@ -23,6 +23,10 @@ from support.stack import needs_firmware, running_stack
 
 from prunefc.ports import free_port
 
+#: lockstep paced at 2x real time: the clients see a vehicle about as fast as a real one, and the pair spends
+#: its CPU on the flight, not on racing through the minute MAVProxy takes to start and fetch parameters
+PACE = 2.0
+
 pytestmark = [pytest.mark.processes, needs_firmware, needs_mavsdk]
 
 
@@ -117,6 +121,6 @@ async def _session(port: int, grpc_port: int) -> list[str]:
 def test_mavsdk_flies_modes_offboard_land_and_return_to_launch(tmp_path):
     port, grpc_port = free_port(), free_port()
     # lockstep: the plant steps with the firmware, so a loaded host slows the flight but cannot upset it
-    with running_stack(tmp_path, lockstep=True, api_remote=f"127.0.0.1:{port}"):
+    with running_stack(tmp_path, lockstep=True, pace=PACE, api_remote=f"127.0.0.1:{port}"):
         seen = asyncio.run(asyncio.wait_for(_session(port, grpc_port), 6 * DEADLINE_S))
     assert seen == ["POSCTL", "OFFBOARD", "LAND", "POSCTL", "RETURN_TO_LAUNCH"]

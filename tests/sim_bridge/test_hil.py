@@ -545,3 +545,25 @@ def test_junk_on_the_hil_link_is_counted_and_never_stops_lockstep(server):
         assert s.scanner.bad > 400 and s.scanner.ignored >= 1
     finally:
         c.close()
+
+
+def test_paced_lockstep_holds_plant_time_to_k_times_the_wall_clock():
+    """`--pace K`: after each burst of ticks the server sleeps until the wall clock has caught up with plant time
+    / K; a plant that fell behind (a hold) starts a new anchor instead of racing to catch up."""
+    from types import SimpleNamespace
+
+    from prunefc.wallclock import ManualClock
+    from sim_bridge.hil import HilServer
+    wall = ManualClock()
+    srv = SimpleNamespace(cfg=SimpleNamespace(pace=2.0), wall=wall, plant=SimpleNamespace(time_usec=0),
+                          _pace_anchor=None)
+    t0 = wall.monotonic()
+    HilServer._pace(srv)                                    # anchors
+    for _ in range(100):                                    # 100 bursts of 32 ms of plant time, computed instantly
+        srv.plant.time_usec += 32_000
+        HilServer._pace(srv)
+    assert wall.monotonic() - t0 == pytest.approx(3.2 / 2.0, abs=1e-6)   # 3.2 s of plant time in 1.6 s
+    wall.advance(5.0)                                       # held for 5 s: no burst afterwards
+    srv.plant.time_usec += 32_000
+    HilServer._pace(srv)
+    assert srv._pace_anchor == (wall.monotonic(), srv.plant.time_usec)

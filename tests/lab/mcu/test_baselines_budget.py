@@ -8,7 +8,8 @@ import pytest
 from support.mcu import budget, require_mcu_tools
 
 pytestmark = pytest.mark.mcu
-FPU_TARGETS = ["stm32f405", "stm32h743"]
+#: the F405 in the default set; the H743 (the same C, another core's cycle table) under -m slow
+FPU_TARGETS = ["stm32f405", pytest.param("stm32h743", marks=pytest.mark.slow)]
 KINDS = ("pid", "lqr")
 
 
