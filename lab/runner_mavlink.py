@@ -133,7 +133,8 @@ def as_carried(traj: loop.Trajectory) -> MavTrajectory:
             dst[valid] = f32(src[valid])
     euler = np.array([euler_from_quaternion(q) for q in f32(traj.quaternion)]) if n else np.zeros((0, 3))
     return MavTrajectory(
-        time=traj.time.copy(), position=f32(traj.position), velocity=f32(traj.velocity), euler=euler,
+        # the tick clock exactly as _from_logs builds it
+        time=np.arange(n) * 0.001, position=f32(traj.position), velocity=f32(traj.velocity), euler=euler,
         rotor_speed=np.full((n, 4), np.nan), rotor_cmd=traj.rotor_cmd.copy(), est_position=est_pos,
         est_velocity=est_vel, est_euler=est_euler, arm_lengths=f32(traj.arm_lengths),
         fold_angles=f32(traj.fold_angles), arm_length_cmd=f32(traj.arm_length_cmd), fold_cmd=f32(traj.fold_cmd),

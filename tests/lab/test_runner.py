@@ -333,10 +333,9 @@ def test_mavlink_lockstep_run_is_bit_identical_to_the_in_process_loop(name, tmp_
     assert runner.run_scenario(scn, transport="inprocess", quick=True).metrics == r.metrics
 
 
-#: every bundled scenario: in the default set the deformation the processor-in-the-loop work is judged on
-#: (pruning-force is the bit-identity test's); the others under -m slow (about 15 s each through MAVLink)
-TWIN_METRICS = [n if n == "deform-single-fold" else pytest.param(n, marks=pytest.mark.slow)
-                for n in list_scenarios() if n != "pruning-force"]
+#: every bundled scenario but pruning-force (the bit-identity test above checks its metrics in the default
+#: set), under -m slow: about 15 s each through MAVLink
+TWIN_METRICS = [pytest.param(n, marks=pytest.mark.slow) for n in list_scenarios() if n != "pruning-force"]
 
 
 @needs_mavlink
