@@ -172,19 +172,9 @@ def _compare(machine: Machine, host: vectors.HostTick, kern, vecs: list[bytes], 
             "cext_mismatches": n_cext}
 
 
-def _outermost(p: TickProfile, names) -> list[tuple[str, int, int]]:
-    spans = sorted(((n, s, e) for n, s, e, _ in p.spans if n in names), key=lambda x: (x[1], -x[2]))
-    out, end = [], -1
-    for n, s, e in spans:
-        if s >= end:
-            out.append((n, s, e))
-            end = e
-    return out
-
-
 def bound(p: TickProfile, leaves: dict[str, dict[str, Any]]) -> int:
     """The tick's cycles with every outermost leaf call priced at that leaf's worst path."""
-    return p.cycles + sum(max(0, leaves[n]["worst"] - (e - s)) for n, s, e in _outermost(p, leaves))
+    return p.cycles + sum(max(0, leaves[n]["worst"] - (e - s)) for n, s, e in p.outermost(leaves))
 
 
 def leaf_worst(machine: Machine, counter: Counter) -> dict[str, dict[str, Any]]:

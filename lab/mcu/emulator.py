@@ -61,6 +61,16 @@ class TickProfile:
     spans: list[tuple[str, int, int, int]] = field(default_factory=list)  # (function, start, end, depth)
     count_depth: int = 0              # shadow-stack depth of the counted function
 
+    def outermost(self, names) -> list[tuple[str, int, int]]:
+        """Spans (name, start, end) of calls of ``names`` not nested in another such call."""
+        spans = sorted(((n, s, e) for n, s, e, _ in self.spans if n in names), key=lambda x: (x[1], -x[2]))
+        out, end = [], -1
+        for n, s, e in spans:
+            if s >= end:
+                out.append((n, s, e))
+                end = e
+        return out
+
 
 def _round_up(n: int, to: int = 0x1000) -> int:
     return (n + to - 1) // to * to

@@ -258,20 +258,9 @@ def _condition_worst(machine: Machine, counter: Counter, state_backup: bytes) ->
     return {"worst": max(variants.values()), "per_branch": variants}
 
 
-def _outermost(p: TickProfile, names) -> list[tuple[str, int, int]]:
-    """Spans (name, start, end) of calls of ``names`` not nested in another such call."""
-    spans = sorted(((n, s, e) for n, s, e, _ in p.spans if n in names), key=lambda x: (x[1], -x[2]))
-    out, end = [], -1
-    for n, s, e in spans:
-        if s >= end:
-            out.append((n, s, e))
-            end = e
-    return out
-
-
 def _leaf_extras(p: TickProfile, leaves: dict[str, dict[str, Any]]) -> list[tuple[int, int]]:
     """(start, extra cycles) of every outermost leaf call priced at the leaf's worst."""
-    return [(s, max(0, leaves[n]["worst"] - (e - s))) for n, s, e in _outermost(p, leaves)]
+    return [(s, max(0, leaves[n]["worst"] - (e - s))) for n, s, e in p.outermost(leaves)]
 
 
 def _bounded(start: int, end: int, extras: list[tuple[int, int]]) -> int:
@@ -386,7 +375,7 @@ def _bound(ticks: list[EstTick], leaves: dict[str, dict[str, Any]], est_type: in
     for i, t in enumerate(ticks):
         if not ekf[i]:
             continue
-        spans = _outermost(t.profile, set(JOB_FUNCTIONS.values()) | {CONDITION})
+        spans = t.profile.outermost(set(JOB_FUNCTIONS.values()) | {CONDITION})
         slots[i] = sum(_bounded(s, e, extras[i]) for _, s, e in spans)
         for kind, fn in JOB_FUNCTIONS.items():
             for n, s, e in spans:

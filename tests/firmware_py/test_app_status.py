@@ -74,14 +74,19 @@ def test_a_message_requested_between_ticks_sees_the_command_just_handled(bench):
     assert bench.t_us == t and ds.length_cmd[0] == length and ds.length_cmd[1] == af.arm_length_nominal
 
 
-def test_telemetry_sends_from_a_status_alone():
+def _bare_telemetry() -> tuple[Telemetry, FirmwareStatus, list]:
     """No firmware: a hand-filled status, a scheduler for the timing report, a list for the links."""
     wall = ManualClock()
     sched = Scheduler(wall)
     sched.add("control", 1000, lambda now: None)
     st = FirmwareStatus(max_thrust=40.0)
     sent: list = []
-    tel = Telemetry(st, sent.append, load_airframe("paper"), sched, 7, wall)
+    return Telemetry(st, sent.append, load_airframe("paper"), sched, 7, wall), st, sent
+
+
+def test_telemetry_sends_from_a_status_alone():
+    """No firmware: a hand-filled status, a scheduler for the timing report, a list for the links."""
+    tel, st, sent = _bare_telemetry()
     st.armed, st.mode, st.plant_alive = True, conventions.MODE_ATTITUDE, True
     st.target_att = (0.1, -0.1, 0.5, 20.0)
     tel.heartbeat(0)
@@ -167,12 +172,7 @@ class FakeProcessor:
 def test_with_the_processor_in_the_loop_load_and_timing_are_the_mcu_cycles():
     """SYS_STATUS.load is the target's load (mean cycles over the period, per mille) and PRUNEFC_TIMING has a task
     `mcu` whose times are the window's cycles on the target's clock; each report covers the ticks since the last."""
-    wall = ManualClock()
-    sched = Scheduler(wall)
-    sched.add("control", 1000, lambda now: None)
-    st = FirmwareStatus(max_thrust=40.0)
-    sent: list = []
-    tel = Telemetry(st, sent.append, load_airframe("paper"), sched, 7, wall)
+    tel, _, _ = _bare_telemetry()
     tel.mcu = mcu = FakeProcessor()
     mcu.recorded += [8_400, 16_800, 200_000]                 # the last tick over the 1 ms period
     (status,) = tel.build(m.MAVLINK_MSG_ID_SYS_STATUS, 0)
