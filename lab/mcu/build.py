@@ -152,7 +152,10 @@ def _run(cmd: list[str], cwd: Path) -> str:
 
 
 def _headers(kset: KernelSet) -> list[Path]:
-    return sorted(h for d in kset.include_dirs for h in d.glob("*.h"))
+    """Every header a build can include: the include directories' and the shim's own directory's
+    (runtime/shim_words.h), so that a change to any of them changes the cache key."""
+    dirs = list(kset.include_dirs) + ([kset.shim.parent] if kset.shim else [])
+    return sorted({h for d in dirs for h in d.glob("*.h")})
 
 
 @dataclass

@@ -1,42 +1,14 @@
 /* Shim for the float32 kernels (cext/include/pfc.h): one fixed ABI for the
- * emulator and for the host library.  in = the raw words of pfc_input_t, out =
- * the raw words of pfc_output_t; both are all 32-bit fields, so the word image
- * is the same on the host and on Cortex-M (checked through shim_info). */
-#include <stdint.h>
+ * emulator and for the host library (shim_words.h). */
 #include "pfc.h"
 
-static pfc_state_t g_state;
-static pfc_params_t g_params;
-static pfc_input_t g_in;
-static pfc_output_t g_out;
-
-uint32_t shim_info(uint32_t what)
-{
-    switch (what) {
-    case 0: return (uint32_t)sizeof(pfc_state_t);
-    case 1: return (uint32_t)(sizeof(pfc_input_t) / 4u);
-    case 2: return (uint32_t)(sizeof(pfc_output_t) / 4u);
-    case 3: return (uint32_t)sizeof(pfc_params_t);
-    default: return 0u;
-    }
-}
+#define SHIM_STATE_T pfc_state_t
+#define SHIM_PARAMS_T pfc_params_t
+#define SHIM_TICK pfc_tick
+#include "shim_words.h"
 
 void shim_init(void)
 {
     pfc_params_paper(&g_params);
     pfc_ctrl_reset(&g_state, &g_params);
-}
-
-void *shim_state(void) { return &g_state; }
-void *shim_params(void) { return &g_params; }
-
-void shim_tick(const void *in, void *out)
-{
-    const uint32_t *src = (const uint32_t *)in;
-    uint32_t *dst = (uint32_t *)&g_in;
-    for (uint32_t i = 0; i < sizeof(pfc_input_t) / 4u; ++i) dst[i] = src[i];
-    (void)pfc_tick(&g_state, &g_params, &g_in, &g_out);
-    src = (const uint32_t *)&g_out;
-    dst = (uint32_t *)out;
-    for (uint32_t i = 0; i < sizeof(pfc_output_t) / 4u; ++i) dst[i] = src[i];
 }

@@ -1,40 +1,12 @@
 /* Shim for the hover-LQR baseline (LQI) (cext/include/pfc_base.h, pfc_lqr_tick): the ABI of
- * shim_float.c.  in = the raw words of pfc_input_t, out = those of pfc_output_t (all
- * 32-bit fields: the same image on the host and on Cortex-M, checked through shim_info).
- * shim_init does not build parameters: the harness writes the words of
- * cext._kernels.LqrKernel.params through shim_params() (K and K_i come from the
+ * shim_float.c (shim_words.h).  shim_init does not build parameters: the harness writes the
+ * words of cext._kernels.LqrKernel.params through shim_params() (K and K_i come from the
  * Riccati equation solved on the host), then calls shim_init, which resets the state on them. */
-#include <stdint.h>
 #include "pfc_base.h"
 
-static pfc_lqr_state_t g_state;
-static pfc_lqr_params_t g_params;
-static pfc_input_t g_in;
-static pfc_output_t g_out;
-
-uint32_t shim_info(uint32_t what)
-{
-    switch (what) {
-    case 0: return (uint32_t)sizeof(pfc_lqr_state_t);
-    case 1: return (uint32_t)(sizeof(pfc_input_t) / 4u);
-    case 2: return (uint32_t)(sizeof(pfc_output_t) / 4u);
-    case 3: return (uint32_t)sizeof(pfc_lqr_params_t);
-    default: return 0u;
-    }
-}
+#define SHIM_STATE_T pfc_lqr_state_t
+#define SHIM_PARAMS_T pfc_lqr_params_t
+#define SHIM_TICK pfc_lqr_tick
+#include "shim_words.h"
 
 void shim_init(void) { pfc_lqr_reset(&g_state, &g_params); }
-
-void *shim_state(void) { return &g_state; }
-void *shim_params(void) { return &g_params; }
-
-void shim_tick(const void *in, void *out)
-{
-    const uint32_t *src = (const uint32_t *)in;
-    uint32_t *dst = (uint32_t *)&g_in;
-    for (uint32_t i = 0; i < sizeof(pfc_input_t) / 4u; ++i) dst[i] = src[i];
-    (void)pfc_lqr_tick(&g_state, &g_params, &g_in, &g_out);
-    src = (const uint32_t *)&g_out;
-    dst = (uint32_t *)out;
-    for (uint32_t i = 0; i < sizeof(pfc_output_t) / 4u; ++i) dst[i] = src[i];
-}
