@@ -115,10 +115,10 @@ def mcu_metrics(traj) -> dict[str, float | None]:
         if worst is None:
             return {}
         return {"mcu_cycles_per_tick_max": float(worst), "mcu_load_max": float(worst) / float(traj.mcu_budget_cycles)}
-    c = np.asarray(cycles, dtype=np.int64)
-    return {"mcu_cycles_per_tick_max": float(c.max()), "mcu_cycles_per_tick_p99": float(np.percentile(c, 99)),
-            "mcu_cycles_per_tick_mean": float(c.mean()),
-            "mcu_load_max": float(c.max()) / float(traj.mcu_budget_cycles)}
+    from .mcu.pil import tick_stats      # loaded already: the run flew on it
+    s = tick_stats(cycles, traj.mcu_budget_cycles)
+    return {"mcu_cycles_per_tick_max": float(s["cycles_max"]), "mcu_cycles_per_tick_p99": s["cycles_p99"],
+            "mcu_cycles_per_tick_mean": s["cycles_mean"], "mcu_load_max": s["load_max"]}
 
 
 def mcu_deadline_misses(traj) -> int:
@@ -126,7 +126,8 @@ def mcu_deadline_misses(traj) -> int:
     cycles = getattr(traj, "mcu_cycles", None)
     if cycles is None:
         return 0
-    return int(np.count_nonzero(np.asarray(cycles) > traj.mcu_budget_cycles))
+    from .mcu.pil import tick_stats
+    return tick_stats(cycles, traj.mcu_budget_cycles)["deadline_misses"]
 
 
 def duration_of(scn: Scenario, quick: bool) -> float:
