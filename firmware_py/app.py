@@ -491,11 +491,11 @@ class Firmware:
             self._nonfinite_reported = False
             out = self.core.tick(t, pos, vel, quat, omega, arms, folds)
             self._last_out = out
-        controls = hilcodec.encode_rotor_controls(out.rotor_speed_cmd, self._speed_max)
+        controls = hilcodec.rotor_controls(out.rotor_speed_cmd, self._speed_max)
         mode = _m.MAV_MODE_FLAG_HIL_ENABLED | (_m.MAV_MODE_FLAG_SAFETY_ARMED if veh.armed else 0)
         hil = self.hil
         frames = (hil.encode_arm_controls(t, out.arm_length_cmd.tolist(), out.fold_cmd.tolist())
-                  + hil.encode_actuator_controls(t, controls.tolist(), mode, self._controls_flags))
+                  + hil.encode_actuator_controls(t, controls, mode, self._controls_flags))
         # sent by _flush_hil_tx right after this task: the socket write (and the plant it wakes up)
         # is the link's time, not the control law's
         self._pending_tx = frames

@@ -5,7 +5,7 @@ One tick is exactly what the MAVLink lockstep path does (docs/architecture.md):
     plant at t_k -> sensor models -> the HIL sensor frames' fields (packed and
     unpacked as on the wire) -> the firmware's drivers -> core.estimate
     -> hilcodec.measurement_from_plant(estimate) -> core.tick
-    -> hilcodec.encode_rotor_controls / decode_rotor_controls, arm_commands
+    -> hilcodec.rotor_controls / rotor_commands, arm_commands
     -> plant.step -> t_k+1
 
 (with ``state_source="truth"`` the plant's state goes to ``core.tick`` instead
@@ -233,8 +233,7 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
             meas = hilcodec.measurement_from_plant(plant.position_ned, plant.velocity_ned, plant.quaternion,
                                                    plant.omega_body, plant.arm_lengths, plant.fold_angles)
         out = core.tick(t_usec, *meas)
-        controls = hilcodec.encode_rotor_controls(out.rotor_speed_cmd, speed_max)
-        rotor_cmd = hilcodec.decode_rotor_controls(controls, speed_max)
+        rotor_cmd = hilcodec.rotor_commands(hilcodec.rotor_controls(out.rotor_speed_cmd, speed_max), speed_max)
         lengths_cmd, folds_cmd = hilcodec.arm_commands(out.arm_length_cmd, out.fold_cmd)
         if rec is not None:
             rec.record(k, plant, meas, core, out, rotor_cmd)

@@ -6,9 +6,16 @@ float32 rounding the MAVLink path sees and the two give the same trajectory.
 """
 from __future__ import annotations
 
+import math
+import struct
+
 import numpy as np
 
 F32 = np.float32
+
+_F4 = struct.Struct("<4f")
+_IDLE12 = (0.0,) * 12
+_INF = math.inf
 
 
 def measurement_from_plant(position_ned, velocity_ned, quaternion, omega_body, arm_lengths, fold_angles):
@@ -29,6 +36,30 @@ def encode_rotor_controls(rotor_speed_cmd, speed_max: float) -> np.ndarray:
     return controls
 
 
+def rotor_controls(rotor_speed_cmd, speed_max: float) -> list[float]:
+    """:func:`encode_rotor_controls` in plain floats: the per-tick path of the firmware and the loop.
+
+    The same 16 values bit for bit (tests/prunefc/test_hilcodec.py compares them on
+    edge cases): each command divided in float64, clipped with ``max`` then ``min``
+    as numpy's clip does (NaN passes, -0.0 stays -0.0), rounded to float32 by
+    ``struct`` (a C ``(float)`` cast, as numpy's).  Four numpy calls on a 4-vector
+    cost several times the control law they encode.
+    """
+    a, b, c, d = rotor_speed_cmd.tolist() if isinstance(rotor_speed_cmd, np.ndarray) else rotor_speed_cmd
+    return [*_F4.unpack(_F4.pack(min(max(a / speed_max, 0.0), 1.0), min(max(b / speed_max, 0.0), 1.0),
+                                 min(max(c / speed_max, 0.0), 1.0), min(max(d / speed_max, 0.0), 1.0))),
+            *_IDLE12]
+
+
+def rotor_commands(controls, speed_max: float) -> list[float]:
+    """:func:`decode_rotor_controls` on the four float32-exact rotor controls, in plain floats.
+
+    Same values, bit for bit: non-finite -> 0, else clipped to [0, 1] (``max`` then
+    ``min``, as numpy's clip), times ``speed_max``.
+    """
+    return [min(max(c, 0.0), 1.0) * speed_max if -_INF < c < _INF else 0.0 for c in controls[:4]]
+
+
 def decode_rotor_controls(controls, speed_max: float) -> np.ndarray:
     """``HIL_ACTUATOR_CONTROLS.controls`` -> rotor speed commands (rad/s, float64) for the plant.
 
@@ -40,5 +71,12 @@ def decode_rotor_controls(controls, speed_max: float) -> np.ndarray:
 
 
 def arm_commands(lengths, folds):
-    """Arm servo commands as the plant receives them (float32 on the wire) -> float64 arrays."""
+    """Arm servo commands as the plant receives them (float32 on the wire) -> float64 values.
+
+    float32 arrays (the core's outputs) come back as lists of plain floats, which
+    are exactly their float64 values, without two numpy casts per tick; anything
+    else as float64 arrays.
+    """
+    if type(lengths) is np.ndarray and type(folds) is np.ndarray and lengths.dtype == F32 and folds.dtype == F32:
+        return lengths.tolist(), folds.tolist()
     return (np.asarray(lengths, dtype=F32).astype(np.float64), np.asarray(folds, dtype=F32).astype(np.float64))

@@ -45,10 +45,11 @@ import struct
 import sys
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
+from prunefc import hilcodec
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
@@ -69,7 +70,7 @@ from .world import World, WorldClock, usec
 # public names, including those now defined in .sensors and .encoders (still imported from here)
 __all__ = ["EARTH_RADIUS_M", "EXIT_SILENCE", "HOME_ALT_M", "HOME_LAT_DEG", "HOME_LON_DEG", "MAG_NED_GAUSS",
            "ON_SILENCE", "SIM_COMPID", "SIM_SYSID", "HilConfig", "HilServer", "HilStats", "StateEncoder",
-           "decode_rotors", "make_plant", "pressure_hpa"]
+           "make_plant", "pressure_hpa"]
 
 ON_SILENCE = ("hold", "freerun", "exit")
 EXIT_SILENCE = 4         # exit status when on_silence == "exit" fires
@@ -110,19 +111,6 @@ class HilStats:
     connections: int = 0
     holds: int = 0
     wall_s: float = 0.0
-
-
-_INF = math.inf
-
-
-def decode_rotors(controls: Sequence[float], speed_max: float) -> list[float]:
-    """``hilcodec.decode_rotor_controls`` on the four float32-exact rotor controls, in plain floats.
-
-    Same values, bit for bit (tests/sim_bridge/test_hil.py compares them): non-finite -> 0,
-    else clipped to [0, 1] (``max`` then ``min``, as numpy's clip, so -0.0 stays
-    -0.0), times ``speed_max``.  Four numpy calls cost more than the plant step.
-    """
-    return [min(max(c, 0.0), 1.0) * speed_max if -_INF < c < _INF else 0.0 for c in controls]
 
 
 class HilServer:
@@ -321,7 +309,7 @@ class HilServer:
         time_usec, flags = fields[0], fields[1]
         if self.cfg.arrivals is not None and len(self._arrivals) < 10_000_000:
             self._arrivals.append(self.wall.monotonic_ns())
-        self.rotor_cmd = decode_rotors(fields[2:6], self.speed_max)
+        self.rotor_cmd = hilcodec.rotor_commands(fields[2:6], self.speed_max)
         self._last_rx = self.wall.monotonic()
         if self._silent:
             self._silent = False

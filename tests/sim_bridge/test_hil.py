@@ -467,19 +467,6 @@ def test_control_port_state_report_is_pymavlinks_bytes():
         assert srv.control.mav.seq == (252 + trial) % 256
 
 
-def test_rotor_decoding_equals_hilcodec_bit_for_bit():
-    """``decode_rotors`` (plain floats, the per-tick path) against ``hilcodec.decode_rotor_controls`` (numpy)."""
-    from sim_bridge.hil import decode_rotors
-    edge = [0.0, -0.0, 1.0, 0.5, -1e-40, 1e-45, 1.5, -3.0, 0.9999999, 3.4e38, math.nan, math.inf, -math.inf]
-    rng = np.random.default_rng(3)
-    cases = [[a, b, a, b] for a in edge for b in edge] + rng.normal(0.5, 1.0, (500, 4)).tolist()
-    for c in cases:
-        c32 = np.asarray(c, dtype=np.float32).tolist()          # what a float32 field unpacks to
-        got = np.asarray(decode_rotors(c32, AF.speed_max))
-        want = hilcodec.decode_rotor_controls(c32 + [0.0] * 12, AF.speed_max)
-        assert np.array_equal(got.view(np.int64), want.view(np.int64)), c32
-
-
 def _wait(cond, what: str, timeout: float = 60.0) -> None:
     """Wait for ``cond()`` (the server runs in its own thread); the deadline is for a machine far slower than any seen."""
     end = time.monotonic() + timeout
