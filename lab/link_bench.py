@@ -5,13 +5,18 @@
   second, from the plant time the sim reports on its control port;
   ``lockstep_sim_cpu_us`` / ``lockstep_fw_cpu_us`` the CPU time (user + system)
   each process spends per tick in that window.
-- ``pingpong_per_s``: in the same run, a bare pymavlink HIL exchange over the
-  same transport (TCP loopback, ``TCP_NODELAY``) between this process and a
-  child: the server packs the same four state messages with pymavlink, the
-  client parses them with pymavlink and answers with the same two actuator
-  messages.  No plant, no controller: the transport and pymavlink alone.
-  Both ends share one CPU, as the lockstep pair does (``lab.placement``).
-  ``lockstep_vs_pingpong`` is the ratio.
+- ``pingpong_per_s``: the bare reference, in the same run: two processes, one
+  blocking UDP socket each on loopback, stock pymavlink (its bundled
+  ``common`` dialect, ``pack`` and ``parse_buffer``) and nothing of ours but
+  the placement: one ``HIL_STATE_QUATERNION`` goes one way, one
+  ``HIL_ACTUATOR_CONTROLS`` comes back.  Both ends share one CPU, as the
+  lockstep pair does (``lab.placement``).  ``lockstep_vs_pingpong`` is
+  ``lockstep_ticks_per_s / pingpong_per_s``: the fraction of the simplest
+  MAVLink exchange's rate that the whole plant + firmware lockstep keeps.
+- ``pingpong_hil_set_per_s``: the same exchange with our full HIL message set
+  over our TCP transport (four state frames out, two actuator frames back,
+  still pymavlink on both ends): what the transport and the message set cost
+  before any plant or controller runs.
 - Real time at 1x: ``rt_period_p50_us`` / ``p99`` / ``max`` are the intervals
   between consecutive ``HIL_ACTUATOR_CONTROLS`` as they reach the plant
   (so they include the loopback and the sim's own scheduling: an upper bound
@@ -37,7 +42,7 @@ from .placement import colocate
 
 
 # ---------------------------------------------------------------------------------------- ping-pong
-def _pingpong_client(port: int) -> None:
+def _hil_set_client(port: int) -> None:
     """The child: parse the state set with pymavlink, answer with arm + actuator controls, until EOF."""
     from prunefc.dialect import mavlink
 
@@ -57,8 +62,8 @@ def _pingpong_client(port: int) -> None:
                 sock.sendall(out)
 
 
-def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
-    """Round trips per second of the bare pymavlink HIL exchange (server here, client a child process)."""
+def hil_set_pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
+    """Round trips per second of our HIL message set over our TCP transport, pymavlink on both ends."""
     from prunefc.dialect import mavlink
 
     m = mavlink()
@@ -67,7 +72,7 @@ def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
     listener.bind(("127.0.0.1", 0))
     listener.listen(1)
     port = listener.getsockname()[1]
-    child = subprocess.Popen([sys.executable, "-m", "lab.link_bench", "--pingpong-client", str(port)])
+    child = subprocess.Popen([sys.executable, "-m", "lab.link_bench", "--hil-set-client", str(port)])
     # the same placement as the lockstep pair (lab.placement): both ends on one CPU, restored after
     own = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     colocate([os.getpid(), child.pid])
@@ -104,6 +109,71 @@ def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
         return rate
     finally:
         listener.close()
+        child.wait(timeout=10)
+        if own is not None:
+            os.sched_setaffinity(0, own)
+
+
+# ------------------------------------------------------------------------------ the bare reference
+def _bare_client(port: int) -> None:
+    """The bare child: answer every HIL_STATE_QUATERNION on UDP ``port`` with one HIL_ACTUATOR_CONTROLS."""
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.sendto(b"hello", ("127.0.0.1", port))
+    controls = [0.5] * 4 + [0.0] * 12
+    while True:
+        data, addr = sock.recvfrom(2048)
+        if data == b"bye":
+            return
+        for msg in mav.parse_buffer(data) or []:
+            if msg.get_type() == "HIL_STATE_QUATERNION":
+                sock.sendto(m.MAVLink_hil_actuator_controls_message(msg.time_usec, controls, 0, 1).pack(mav), addr)
+
+
+def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
+    """Round trips per second of the bare pymavlink exchange: one state message out, one actuator message back.
+
+    Two processes (this one and a child), one blocking UDP socket each, stock
+    pymavlink packing and parsing, both pinned to one CPU as the lockstep pair is.
+    """
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=25)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    child = subprocess.Popen([sys.executable, "-m", "lab.link_bench", "--pingpong-client", str(port)])
+    own = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    colocate([os.getpid(), child.pid])
+    peer = None
+    try:
+        sock.settimeout(30)
+        _, peer = sock.recvfrom(64)
+
+        def exchange(t: int) -> None:
+            sock.sendto(m.MAVLink_hil_state_quaternion_message(t, [1, 0, 0, 0], 0, 0, 0, 473977420, 85455940, 488000,
+                                                                0, 0, 0, 0, 0, 0, 0, -1000).pack(mav), peer)
+            while True:
+                for msg in mav.parse_buffer(sock.recv(2048)) or []:
+                    if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+                        return
+
+        for k in range(200):                        # warm up
+            exchange(k * 1000)
+        n = 0
+        t0 = wall.perf_counter()
+        while wall.perf_counter() - t0 < seconds:
+            for _ in range(100):
+                exchange((200 + n) * 1000)
+                n += 1
+        return n / (wall.perf_counter() - t0)
+    finally:
+        if peer is not None:
+            sock.sendto(b"bye", peer)
+        sock.close()
         child.wait(timeout=10)
         if own is not None:
             os.sched_setaffinity(0, own)
@@ -206,6 +276,7 @@ def bench(quick: bool = False) -> dict[str, float]:
     out: dict[str, float] = {}
     out.update(lockstep_run(3.0 if quick else 10.0))
     out["pingpong_per_s"] = pingpong_rate(2.0 if quick else 5.0)
+    out["pingpong_hil_set_per_s"] = hil_set_pingpong_rate(2.0 if quick else 5.0)
     out["lockstep_vs_pingpong"] = out["lockstep_ticks_per_s"] / out["pingpong_per_s"]
     out.update(realtime_jitter(5.0 if quick else 60.0))
     return out
@@ -213,7 +284,9 @@ def bench(quick: bool = False) -> dict[str, float]:
 
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--pingpong-client":
-        _pingpong_client(int(sys.argv[2]))
+        _bare_client(int(sys.argv[2]))
+    elif len(sys.argv) == 3 and sys.argv[1] == "--hil-set-client":
+        _hil_set_client(int(sys.argv[2]))
     else:
         import json
         print(json.dumps(bench(quick="--quick" in sys.argv), indent=2))
