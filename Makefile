@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SOURCES := pyproject.toml setup.py $(wildcard cext/*.pyx cext/*.pxd cext/src/*.c cext/include/*.h \
-           sim_bridge/*.pyx sim_bridge/*.pxd sim_bridge/csrc/*.c sim_bridge/csrc/*.h)
+           sim_bridge/*.pyx sim_bridge/*.pxd sim_bridge/csrc/*.c sim_bridge/csrc/*.h prunefc/*.pyx)
 
 .PHONY: demo test test-all bench mcu-budget reproduce clean setup
 
@@ -41,4 +41,4 @@ reproduce: $(STAMP)
 clean:
 	rm -rf build $(VENV) *.egg-info
 	find . -name '*.so' -not -path './.venv/*' -delete
-	rm -f cext/_*.c sim_bridge/_*.c
+	rm -f cext/_*.c sim_bridge/_*.c prunefc/_*.c

@@ -132,7 +132,7 @@ class Layout:
             self.to_wire = operator.itemgetter(*perm)
 
 
-class Scanner:
+class PyScanner:
     """Whole, CRC-valid MAVLink 2 frames of known ids out of a byte stream; everything else counted.
 
     :meth:`feed` returns ``(msgid, sysid, compid, fields)`` tuples with ``fields``
@@ -231,3 +231,10 @@ class Scanner:
             self.bad += 1
             buf.clear()
         return out
+
+
+try:
+    # the same scanner in C (prunefc/_mavscan.pyx): what both ends of the HIL link use per tick
+    from ._mavscan import CScanner as Scanner
+except ImportError:  # pragma: no cover - not built: the Python definition
+    Scanner = PyScanner  # type: ignore[misc]

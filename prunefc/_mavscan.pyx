@@ -1,0 +1,134 @@
+"""The MAVLink 2 frame scanner of :mod:`prunefc.mavwire` in C: same frames, same counters, same leftovers.
+
+:class:`prunefc.mavwire.PyScanner` is the definition; this is the per-tick
+path of both ends of the HIL link, where the Python scanner's byte slicing and
+per-frame CRC calls cost more than the control law.  Every decision is the
+Python one, in the same order (find the next magic byte, try a whole valid
+frame there, else wait, skip as "ignored" or count as "bad" and rescan from the
+next byte), so both give the same output on any byte stream;
+``tests/prunefc/test_mavwire_scanner.py`` feeds both random streams of frames,
+junk and damaged frames cut at random points and compares everything.
+"""
+from cpython.bytearray cimport PyByteArray_AS_STRING, PyByteArray_GET_SIZE
+from libc.stdint cimport uint8_t, uint16_t, uint32_t
+from libc.string cimport memchr
+
+
+cdef inline uint16_t _crc(const uint8_t *p, Py_ssize_t n, uint16_t crc) noexcept nogil:
+    """MCRF4XX (the X.25 CRC MAVLink uses), continued from ``crc``."""
+    cdef Py_ssize_t k
+    cdef uint8_t tmp
+    for k in range(n):
+        tmp = p[k] ^ <uint8_t>(crc & 0xFF)
+        tmp = tmp ^ <uint8_t>(tmp << 4)
+        crc = (crc >> 8) ^ (<uint16_t>tmp << 8) ^ (<uint16_t>tmp << 3) ^ (tmp >> 4)
+    return crc
+
+
+cdef inline Py_ssize_t _find(const uint8_t *p, Py_ssize_t start, Py_ssize_t n) noexcept nogil:
+    """Index of the next 0xFD at or after ``start`` (below ``n``), or -1."""
+    if start >= n:
+        return -1
+    cdef const void *hit = memchr(p + start, 0xFD, n - start)
+    return -1 if hit == NULL else <Py_ssize_t>(<const uint8_t *>hit - p)
+
+
+cdef class CScanner:
+    """:class:`prunefc.mavwire.PyScanner` in C (the same constructor, ``feed`` and counters)."""
+
+    cdef public bytearray _buf
+    cdef public list raw
+    cdef public Py_ssize_t bad, ignored, frames
+    cdef dict _known
+
+    def __init__(self, classes, wanted=None):
+        self._known = {c.id: (c.unpacker if wanted is None or c.id in wanted else None, c.crc_extra)
+                       for c in classes}
+        self._buf = bytearray()
+        self.raw = []
+        self.bad = 0
+        self.ignored = 0
+        self.frames = 0
+
+    cdef object _valid_at(self, const uint8_t *p, Py_ssize_t i, Py_ssize_t n):
+        """(msgid, sysid, compid, fields, end) of a whole valid known frame at ``i``, else None."""
+        cdef Py_ssize_t plen, end, size
+        cdef uint32_t msgid
+        cdef uint16_t crc
+        if n - i < 12 or p[i] != 0xFD or p[i + 2]:
+            return None
+        plen = p[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return None
+        msgid = p[i + 7] | (<uint32_t>p[i + 8] << 8) | (<uint32_t>p[i + 9] << 16)
+        known = self._known.get(msgid)
+        if known is None:
+            return None
+        unpacker, crc_extra = known
+        cdef uint8_t extra = <uint8_t>crc_extra
+        crc = _crc(&extra, 1, _crc(p + i + 1, 9 + plen, 0xFFFF))
+        if crc != (p[end - 2] | (<uint16_t>p[end - 1] << 8)):
+            return None
+        if unpacker is None:
+            return msgid, p[i + 5], p[i + 6], None, end
+        size = unpacker.size
+        if plen >= size:
+            fields = unpacker.unpack_from(self._buf, i + 10)
+        else:                                   # MAVLink 2 dropped the payload's trailing zeros
+            fields = unpacker.unpack_from((<bytes>(<char *>p)[i + 10:i + 10 + plen]) + bytes(size - plen))
+        return msgid, p[i + 5], p[i + 6], fields, end
+
+    cdef bint _valid_after(self, const uint8_t *p, Py_ssize_t start, Py_ssize_t n):
+        cdef Py_ssize_t j = _find(p, start, n)
+        while 0 <= j < n:
+            if self._valid_at(p, j, n) is not None:
+                return True
+            j = _find(p, j + 1, n)
+        return False
+
+    def feed(self, data):
+        """Append ``data``; return every whole valid known frame now in the buffer."""
+        cdef bytearray buf = self._buf
+        buf += data
+        cdef const uint8_t *p = <const uint8_t *>PyByteArray_AS_STRING(buf)
+        cdef Py_ssize_t n = PyByteArray_GET_SIZE(buf)
+        cdef Py_ssize_t i = 0, j, end
+        cdef uint32_t msgid
+        out = []
+        raw = self.raw = []
+        while True:
+            j = _find(p, i, n)
+            if j < 0:
+                if i < n:
+                    self.bad += 1
+                i = n
+                break
+            if j > i:
+                self.bad += 1              # bytes between frames
+            i = j
+            if n - i < 12:
+                break
+            got = self._valid_at(p, i, n)
+            if got is not None:
+                end = got[4]
+                out.append(got[:4])
+                raw.append((<char *>p)[i:end])
+                self.frames += 1
+                i = end
+                continue
+            end = i + 12 + p[i + 1] + (13 if p[i + 2] & 1 else 0)
+            if end > n and not self._valid_after(p, i + 1, n):
+                break                      # possibly a real frame still arriving
+            msgid = p[i + 7] | (<uint32_t>p[i + 8] << 8) | (<uint32_t>p[i + 9] << 16)
+            if (msgid not in self._known or p[i + 2]) and (end == n or (end < n and (p[end] == 0xFD
+                                                                                    or p[end] == 0xFE))):
+                self.ignored += 1          # looks like a frame of another id, or signed: not ours to check
+            else:
+                self.bad += 1
+            i += 1
+        del buf[:i]
+        if len(buf) > 1 << 16:             # a stream that never frames: do not grow without bound
+            self.bad += 1
+            buf.clear()
+        return out
