@@ -212,7 +212,7 @@ class Firmware:
             if self.signing_timestamps.error:
                 self.notices.append((SEV_ERROR, self.signing_timestamps.error))
         self.hil = HilLink(config.hil_host, config.hil_port, self.sysid, self.compid,
-                           tlog=tlog if config.tlog_hil else None, wall=wall)
+                           tlog=tlog if config.tlog_hil else None, wall=wall, truth=not self._on_sensors)
         self._peers: dict[str, tuple[str, int] | None] = {lk.name: None for lk in self.gcs_links}
         self._param_queue: list[tuple[GcsLink, int]] = []
         self._rx: list = []

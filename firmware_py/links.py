@@ -312,7 +312,7 @@ class HilLink:
     """
 
     def __init__(self, host: str, port: int, sysid: int, compid: int = 1, retry_s: float = 0.2, tlog=None,
-                 wall: WallClock = SYSTEM) -> None:
+                 wall: WallClock = SYSTEM, truth: bool = True) -> None:
         from prunefc.mavwire import Framer
 
         self.wall = wall
@@ -326,10 +326,12 @@ class HilLink:
                          _mod.MAVLink_heartbeat_message, _mod.MAVLink_statustext_message,
                          _mod.MAVLink_hil_gps_message, _mod.MAVLink_system_time_message,
                          _mod.MAVLink_prunefc_hil_encoders_message)
-        # decoded: the truth (for the truth state source) and what the sensors read
-        self._wanted = {_mod.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, _mod.MAVLINK_MSG_ID_PRUNEFC_HIL_STATE,
-                        _mod.MAVLINK_MSG_ID_HIL_SENSOR, _mod.MAVLINK_MSG_ID_HIL_GPS,
+        # decoded: what the sensors read, and the truth only when it is flown on (``truth``); on the
+        # sensors the truth frames are CRC-checked (and logged) but not unpacked, two frames a tick saved
+        self._wanted = {_mod.MAVLINK_MSG_ID_HIL_SENSOR, _mod.MAVLINK_MSG_ID_HIL_GPS,
                         _mod.MAVLINK_MSG_ID_PRUNEFC_HIL_ENCODERS}
+        if truth:
+            self._wanted |= {_mod.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, _mod.MAVLINK_MSG_ID_PRUNEFC_HIL_STATE}
         self.scanner = HilScanner(self._classes, self._wanted)
         self.framer = Framer(sysid, compid)
         self.encode_arm_controls = self.framer.encoder(_mod.MAVLink_prunefc_hil_arm_controls_message)
