@@ -16,7 +16,7 @@ from typing import Any
 
 from prunefc.conventions import TABLE_PX4
 from prunefc.dialect import mavlink
-from prunefc.mavwire import Scanner
+from prunefc.mavwire import Scanner, frame_v2, payload_of
 from prunefc.signing import (  # noqa: F401 (re-exported)
     harden_signature_check,
     load_signing_key,
@@ -243,16 +243,25 @@ class GcsLink:
             self.tlog.write(frame)
 
     def send(self, msg: Any) -> None:
-        """Pack ``msg`` with this link's sequence numbers (and signature) and send it."""
+        """Pack ``msg`` with this link's sequence number (and signature) and send it; the sequence advances."""
+        mav = self.mav
         if self.signed:
             # pymavlink adds 1 per frame; follow the wall clock too, or after a long run a peer that
             # starts later (its clock = its wall clock) takes our stream for one a minute in the past
-            sg = self.mav.signing
+            sg = mav.signing
             now = signing_timestamp_now(self.wall)
             if now > sg.timestamp:
                 sg.timestamp = now
             self.timestamps.ensure(sg.timestamp)    # reserved on disk before it is used
-        self.send_bytes(msg.pack(self.mav))
+            frame = msg.pack(mav)
+        else:
+            # pymavlink's field packing, our framing (its Python framing was most of the telemetry's cost)
+            cls = type(msg)       # (a field may be called "id": RAW_IMU, HIL_SENSOR)
+            frame = frame_v2(mav.seq, mav.srcSystem, mav.srcComponent, cls.id, bytes((cls.crc_extra,)),
+                             payload_of(msg))
+        # what pymavlink's send() does after pack(): ground stations count lost frames from the gaps
+        mav.seq = (mav.seq + 1) & 0xFF
+        self.send_bytes(frame)
 
     def poll(self, out: list, max_datagrams: int = 256) -> int:
         """Read every waiting datagram (non-blocking); good messages go to ``out``. Returns datagrams read."""

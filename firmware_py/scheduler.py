@@ -23,6 +23,7 @@ What is counted, per task (docs/mavlink.md, "Timing"):
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -55,8 +56,9 @@ class TaskStats:
 
     def __init__(self, window: int = 2048) -> None:
         self.window = int(window)
-        self._exec_ns = np.zeros(self.window, dtype=np.int64)
-        self._late_us = np.zeros(self.window, dtype=np.int64)
+        # array.array: a scalar store per run is several times cheaper than into a numpy array
+        self._exec_ns = array("q", bytes(8 * self.window))
+        self._late_us = array("q", bytes(8 * self.window))
         self._i = 0
         self._n = 0
         self.runs = 0
@@ -83,11 +85,11 @@ class TaskStats:
 
     def recent_exec_us(self) -> np.ndarray:
         """Execution times of the runs in the window, microseconds (a copy)."""
-        return self._exec_ns[: self._n].astype(np.float64) / 1000.0
+        return np.frombuffer(self._exec_ns, dtype=np.int64, count=self._n).astype(np.float64) / 1000.0
 
     def recent_late_us(self) -> np.ndarray:
         """Release lateness of the runs in the window, microseconds (a copy)."""
-        return self._late_us[: self._n].astype(np.float64)
+        return np.frombuffer(self._late_us, dtype=np.int64, count=self._n).astype(np.float64)
 
 
 @dataclass

@@ -86,11 +86,37 @@ class Framer:
 
     def frame(self, msgid: int, crc_extra: bytes, payload: bytes) -> bytes:
         """Header + payload (trailing zeros stripped, as MAVLink 2 does, keeping one) + CRC."""
-        payload = payload.rstrip(b"\0") or payload[:1]
-        body = _HDR_NO_MAGIC.pack(len(payload), 0, 0, self.seq, self.sysid, self.compid,
-                                  msgid & 0xFFFF, msgid >> 16) + payload
+        out = frame_v2(self.seq, self.sysid, self.compid, msgid, crc_extra, payload)
         self.seq = (self.seq + 1) & 0xFF
-        return b"\xfd" + body + _CRC.pack(_crc(crc_extra, _crc(body)))
+        return out
+
+
+def frame_v2(seq: int, sysid: int, compid: int, msgid: int, crc_extra: bytes, payload: bytes) -> bytes:
+    """One unsigned MAVLink 2 frame: header, ``payload`` without its trailing zeros (one kept), CRC."""
+    payload = payload.rstrip(b"\0") or payload[:1]
+    body = _HDR_NO_MAGIC.pack(len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
+    return b"\xfd" + body + _CRC.pack(_crc(crc_extra, _crc(body)))
+
+
+def _payload_only(mav, crc_extra, payload, force_mavlink1=False):
+    return payload
+
+
+def payload_of(msg) -> bytes:
+    """The payload pymavlink would pack for message object ``msg`` (its fields in wire order), unframed.
+
+    A generated message's ``pack`` packs its fields and hands the payload to
+    ``_pack``, which frames it in Python (~20 us a message, most of a telemetry
+    task); shadowing ``_pack`` on the instance for one call keeps pymavlink's own
+    field encoding (char arrays, extensions) and skips its framing, which
+    :func:`frame_v2` does with a C CRC.  The bytes are pymavlink's
+    (tests/prunefc/test_mavwire_framing.py checks every message of the dialect).
+    """
+    msg._pack = _payload_only
+    try:
+        return msg.pack(None)
+    finally:
+        del msg._pack
 
 
 class Layout:

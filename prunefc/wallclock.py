@@ -51,6 +51,11 @@ class WallClock:
 
 #: the process's real clock: the default of every component that takes a ``wall`` argument
 SYSTEM = WallClock()
+# The readings the 1 kHz paths take several times a tick go straight to :mod:`time` on the
+# real clock: the same functions without a Python frame each (the methods stay the interface,
+# and the one a ManualClock overrides).
+SYSTEM.monotonic = time.monotonic               # type: ignore[method-assign]
+SYSTEM.perf_counter_ns = time.perf_counter_ns   # type: ignore[method-assign]
 
 
 class ManualClock(WallClock):

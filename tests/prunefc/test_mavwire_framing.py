@@ -1,0 +1,69 @@
+"""Our framing of pymavlink's payloads against pymavlink's own ``pack``, for every message of the dialect."""
+from __future__ import annotations
+
+import numpy as np
+
+from prunefc.dialect import mavlink
+from prunefc.mavwire import frame_v2, payload_of
+
+m = mavlink()
+
+
+def _value(ftype: str, n: int, rng):
+    if ftype == "char":
+        return "".join(chr(c) for c in rng.integers(33, 127, int(rng.integers(0, n + 1)))).encode()
+    if ftype in ("float", "double"):
+        v = [float(np.float32(x)) for x in rng.normal(0, 100, n or 1)]
+    elif ftype.startswith("uint"):
+        v = [int(x) for x in rng.integers(0, 2 ** min(int(ftype[4:-2]), 62), n or 1)]
+    else:
+        bits = int(ftype[3:-2])
+        v = [int(x) for x in rng.integers(-2 ** (min(bits, 62) - 1), 2 ** (min(bits, 62) - 1), n or 1)]
+    if rng.random() < 0.3:                  # trailing zeros: MAVLink 2 truncates them
+        v = [0 * x for x in v]
+    return v if n else v[0]
+
+
+def _classes():
+    return sorted({c for c in m.mavlink_map.values()}, key=lambda c: c.id)
+
+
+def test_frame_v2_of_payload_of_is_pymavlinks_pack_for_every_message():
+    rng = np.random.default_rng(11)
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    checked = 0
+    for cls in _classes():
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+        for _ in range(3):
+            msg = cls(*[_value(t, lengths[f], rng) for f, t in zip(cls.fieldnames, cls.fieldtypes)])
+            mav.seq = int(rng.integers(256))
+            ref = msg.pack(mav)
+            got = frame_v2(mav.seq, 1, 1, cls.id, bytes((cls.crc_extra,)), payload_of(msg))
+            assert got == ref, cls.msgname
+            assert "_pack" not in vars(msg)       # the instance is left as it was
+            checked += 1
+    assert checked > 3 * 100
+
+
+def test_gcs_link_sequence_advances_per_frame():
+    """Ground stations count lost frames from sequence gaps: every frame a link sends takes the next number."""
+    import socket
+
+    from firmware_py.links import GcsLink
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(10)
+    link = GcsLink("gcs", 0, rx.getsockname(), sysid=1)
+    try:
+        parser = m.MAVLink(None)
+        seqs = []
+        for k in range(300):
+            link.send(m.MAVLink_heartbeat_message(2, 12, 0, k, 4, 3))
+            data = rx.recv(2048)
+            msg = parser.parse_char(data)
+            assert msg is not None and msg.custom_mode == k
+            seqs.append(msg.get_seq())
+        assert seqs == [k % 256 for k in range(300)]
+    finally:
+        link.close()
+        rx.close()
