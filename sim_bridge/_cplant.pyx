@@ -88,6 +88,7 @@ cdef class CEngine:
     """Plant state and step in C; built from an airframe, dt and the back-solved fuselage inertia."""
     cdef pf_params p
     cdef pf_state s
+    cdef object _views
 
     def __init__(self, af, double dt, body_inertia):
         cdef int j
@@ -189,6 +190,27 @@ cdef class CEngine:
         pf_configuration(&self.p, l, f, &c)
         pos = np.array([[c.pos[i][j] for j in range(3)] for i in range(4)])
         return c.mass, _array(c.cog, 3), _array(c.inertia, 9).reshape(3, 3), pos
+
+    def views(self):
+        """``(x, arm_lengths, fold_angles, accel_body, dist_force, dist_moment)`` as read-only arrays over the
+        engine's own state, no copy: they show every later step.
+
+        For the per-tick packers, which read them at once; a caller that keeps values keeps copies.
+        The arrays hold a reference to the engine, so its memory outlives them.
+        """
+        if self._views is None:
+            self._views = (self._view(self.s.x, 17), self._view(self.s.len, 4), self._view(self.s.fold, 4),
+                           self._view(self.s.accel_body, 3), self._view(self.s.dist_force, 3),
+                           self._view(self.s.dist_moment, 3))
+        return self._views
+
+    cdef cnp.ndarray _view(self, double *ptr, int n):
+        cdef cnp.npy_intp dims[1]
+        dims[0] = n
+        cdef cnp.ndarray a = cnp.PyArray_SimpleNewFromData(1, dims, cnp.NPY_FLOAT64, <void *>ptr)
+        cnp.set_array_base(a, self)
+        a.setflags(write=False)
+        return a
 
     @property
     def x(self):

@@ -122,10 +122,15 @@ class StateEncoder:
     def frames(self, plant) -> bytes:
         """``HIL_STATE_QUATERNION + PRUNEFC_HIL_STATE + PRUNEFC_HIL_TRUTH`` at the plant's time."""
         if self._c is not None:
-            force, moment = plant.disturbance()
+            views = plant.views() if hasattr(plant, "views") else None
+            if views is not None:             # the C engine's arrays in place
+                x, lengths, folds, acc, force, moment = views
+            else:
+                force, moment = plant.disturbance()
+                x, lengths, folds, acc = plant.state, plant.arm_lengths, plant.fold_angles, plant.accel_body
             try:
-                data = self._c(plant.time_usec, self.framer.seq, self.framer.sysid, self.framer.compid, plant.state,
-                               plant.arm_lengths, plant.fold_angles, plant.accel_body, force, moment)
+                data = self._c(plant.time_usec, self.framer.seq, self.framer.sysid, self.framer.compid, x,
+                               lengths, folds, acc, force, moment)
             except (ValueError, TypeError):   # arrays not contiguous float64 (a plant-like object of another kind)
                 data = None
             if data is not None:

@@ -466,6 +466,15 @@ class Plant:
         self._time_usec = t1
 
     # -- state
+    def views(self) -> tuple | None:
+        """The C engine's ``(x, arm_lengths, fold_angles, accel_body, dist_force, dist_moment)`` as read-only
+        arrays over its own memory (no copies; they follow every step), or None on the Python backend.
+
+        For the per-tick packers; everything else reads the copying properties below.
+        """
+        views = getattr(self._engine, "views", None)
+        return None if views is None else views()
+
     @property
     def time_usec(self) -> int:
         """Simulated time, integer microseconds since reset."""

@@ -564,6 +564,9 @@ class SensorSuite:
         lengths = plant.arm_lengths.tolist()
         folds = plant.fold_angles.tolist()
         self._plant, self._engine = plant, _engine_of(plant, s, lengths, folds)
+        # the C engine's state read in place (no array per value per tick)
+        views = getattr(self._engine, "views", None)
+        self._views = views()[:4] if views is not None else None
         # IMU: turn-on biases first, then the noise blocks
         imu = spec.imu
         b = self._rng["imu"].standard_normal(6)
@@ -817,10 +820,15 @@ class SensorSuite:
         t = plant.time_usec
         eng = self._engine
         if eng is not None and plant is self._plant:     # the same values without the public copies
-            s = eng.x.tolist()
-            f = eng.accel_body.tolist()
-            lengths = eng.arm_lengths.tolist()
-            folds = eng.fold_angles.tolist()
+            views = self._views
+            if views is not None:
+                x, ln, fd, acc = views
+                s, f, lengths, folds = x.tolist(), acc.tolist(), ln.tolist(), fd.tolist()
+            else:
+                s = eng.x.tolist()
+                f = eng.accel_body.tolist()
+                lengths = eng.arm_lengths.tolist()
+                folds = eng.fold_angles.tolist()
         else:
             if not self._ready:
                 raise RuntimeError("SensorSuite.sample before reset(plant)")

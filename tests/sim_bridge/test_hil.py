@@ -554,3 +554,21 @@ def test_paced_lockstep_holds_plant_time_to_k_times_the_wall_clock():
     srv.plant.time_usec += 32_000
     HilServer._pace(srv)
     assert srv._pace_anchor == (wall.monotonic(), srv.plant.time_usec)
+
+
+def test_engine_views_follow_the_state_without_copies_and_refuse_writes():
+    """The packers' in-place arrays are the properties' values at every step, and cannot be written."""
+    plant = make_plant("paper", "c", 3)
+    plant.reset(position_ned=(0, 0, -2), on_ground=False)
+    views = plant.views()
+    if views is None:
+        pytest.skip("the Python plant backend has no in-place views")
+    x, lengths, folds, acc, force, moment = views
+    for k in range(50):
+        plant.step([900.0 + k, 950.0, 1000.0, 880.0], [0.2 + 0.002 * k] * 4, [0.01 * k] * 4)
+        f, mo = plant.disturbance()
+        assert np.array_equal(x, plant.state) and np.array_equal(lengths, plant.arm_lengths)
+        assert np.array_equal(folds, plant.fold_angles) and np.array_equal(acc, plant.accel_body)
+        assert np.array_equal(force, f) and np.array_equal(moment, mo)
+    with pytest.raises(ValueError):
+        x[0] = 1.0
