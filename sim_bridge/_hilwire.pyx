@@ -19,14 +19,17 @@ from libc.stdint cimport uint8_t, uint16_t, uint32_t, uint64_t, int64_t, int32_t
 
 # constants of the encoding, set once by configure() from the Python module's own values
 cdef double HOME_LAT, HOME_LON, HOME_ALT, EARTH_R, COS_LAT, RAD_TO_DEG, K_MG
-cdef uint32_t MSGID[3]
-cdef uint8_t CRC_EXTRA[3]
+cdef uint32_t MSGID[5]
+cdef uint8_t CRC_EXTRA[5]
 cdef bint CONFIGURED = False
+cdef bint SENSORS_CONFIGURED = False
 
 cdef enum:
     HSQ = 0
     STATE = 1
     TRUTH = 2
+    SENSOR = 3
+    ENCODERS = 4
 
 
 def configure(home_lat, home_lon, home_alt, earth_r, cos_lat, rad_to_deg, k_mg, msgids, crc_extras,
@@ -42,6 +45,16 @@ def configure(home_lat, home_lon, home_alt, earth_r, cos_lat, rad_to_deg, k_mg, 
         MSGID[i] = msgids[i]
         CRC_EXTRA[i] = crc_extras[i]
     CONFIGURED = True
+
+
+def configure_sensors(msgids, crc_extras, little_endian):
+    """The ids and CRC extras of ``HIL_SENSOR`` and ``PRUNEFC_HIL_ENCODERS`` (the dialect's own values)."""
+    global SENSORS_CONFIGURED
+    if not little_endian:
+        raise ValueError("the C packer writes little-endian fields; use the Python path on this host")
+    MSGID[SENSOR], MSGID[ENCODERS] = msgids
+    CRC_EXTRA[SENSOR], CRC_EXTRA[ENCODERS] = crc_extras
+    SENSORS_CONFIGURED = True
 
 
 cdef inline uint16_t _crc(const uint8_t *p, Py_ssize_t n, uint16_t crc) noexcept nogil:
@@ -201,4 +214,48 @@ def pack_state(uint64_t t, int seq, uint8_t sysid, uint8_t compid, const double[
     n = _frame(out, pl[HSQ], 64, HSQ, seq, sysid, compid)
     n += _frame(out + n, pl[STATE], 64, STATE, seq + 1, sysid, compid)
     n += _frame(out + n, pl[TRUTH], 32, TRUTH, seq + 2, sysid, compid)
+    return (<char *>out)[:n]
+
+
+def pack_sensors(uint64_t t, int seq, uint8_t sysid, uint8_t compid, tuple accel, tuple gyro, tuple mag,
+                 double p_hpa, double p_alt, double temp, uint32_t bits, tuple enc_l, tuple enc_f):
+    """``HIL_SENSOR`` + ``PRUNEFC_HIL_ENCODERS`` (sequence numbers ``seq``, ``seq + 1``) as bytes, or None
+    outside the ordinary case (a value that is not finite or beyond float32 range).
+
+    The fields are :meth:`sim_bridge.encoders.SensorEncoder.values`' (HIL_SENSOR's ``diff_pressure``
+    and ``id`` zero), in the wire order: time, acc[3], gyro[3], mag[3], abs, diff, alt, temp,
+    fields_updated, id; then time, length[4], fold[4].
+    """
+    cdef uint8_t ps[65]
+    cdef uint8_t pe[40]
+    cdef uint8_t out[2 * 77]
+    cdef int i, n
+    cdef bint ok = True
+    cdef double v
+    if not SENSORS_CONFIGURED:
+        raise RuntimeError("configure_sensors() first")
+    if len(accel) != 3 or len(gyro) != 3 or len(mag) != 3 or len(enc_l) != 4 or len(enc_f) != 4:
+        raise ValueError("sensor tuples of the wrong size")
+    _u64(ps, 0, t)
+    for i in range(3):
+        v = accel[i]
+        ok &= isfinite(v) and _f(ps, 8 + 4 * i, v)
+        v = gyro[i]
+        ok &= isfinite(v) and _f(ps, 20 + 4 * i, v)
+        v = mag[i]
+        ok &= isfinite(v) and _f(ps, 32 + 4 * i, v)
+    ok &= isfinite(p_hpa) and isfinite(p_alt) and isfinite(temp)
+    ok &= _f(ps, 44, p_hpa) & _f(ps, 48, 0.0) & _f(ps, 52, p_alt) & _f(ps, 56, temp)
+    _u32(ps, 60, bits)
+    ps[64] = 0
+    _u64(pe, 0, t)
+    for i in range(4):
+        v = enc_l[i]
+        ok &= isfinite(v) and _f(pe, 8 + 4 * i, v)
+        v = enc_f[i]
+        ok &= isfinite(v) and _f(pe, 24 + 4 * i, v)
+    if not ok:
+        return None
+    n = _frame(out, ps, 65, SENSOR, seq, sysid, compid)
+    n += _frame(out + n, pe, 40, ENCODERS, seq + 1, sysid, compid)
     return (<char *>out)[:n]

@@ -217,7 +217,7 @@ class SensorEncoder:
     ``struct``, exactly what the link delivers.
     """
 
-    def __init__(self, mav_module, sysid: int = SIM_SYSID, compid: int = SIM_COMPID) -> None:
+    def __init__(self, mav_module, sysid: int = SIM_SYSID, compid: int = SIM_COMPID, use_c: bool = True) -> None:
         self.m = mav_module
         self.framer = Framer(sysid, compid)
         self._classes = (mav_module.MAVLink_hil_gps_message, mav_module.MAVLink_hil_sensor_message,
@@ -226,9 +226,10 @@ class SensorEncoder:
         self._buf = bytearray(sum(lay.max_frame for lay in (self._l_gps, self._l_sensor, self._l_enc)))
         self._mag = (0.0, 0.0, 0.0)
         self._baro = (0.0, 0.0, 15.0)          # pressure hPa, pressure altitude m, temperature degC
+        self._c = _c_sensor_packer(mav_module) if use_c else None
 
-    def values(self, r) -> list[tuple]:
-        """``(layout, declared-order field values)`` of the tick's messages for readings ``r``."""
+    def _latch(self, r) -> int:
+        """Latch the slow sensors' new readings (repeated between samples); the tick's ``fields_updated``."""
         bits = SENSOR_IMU_BITS
         if r.mag is not None:
             self._mag = tuple(r.mag)
@@ -238,6 +239,11 @@ class SensorEncoder:
             self._baro = (r.pressure_hpa, alt if math.isfinite(alt) else 0.0,
                           15.0 if r.temperature_c is None else r.temperature_c)
             bits |= SENSOR_BARO_BITS
+        return bits
+
+    def values(self, r) -> list[tuple]:
+        """``(layout, declared-order field values)`` of the tick's messages for readings ``r``."""
+        bits = self._latch(r)
         t = r.time_usec
         p_hpa, p_alt, temp = self._baro
         out = []
@@ -248,7 +254,29 @@ class SensorEncoder:
         return out
 
     def frames(self, r) -> bytes:
-        """The tick's sensor frames as one bytes object (in the encoder's own sequence)."""
+        """The tick's sensor frames as one bytes object (in the encoder's own sequence).
+
+        ``HIL_SENSOR`` and the encoders go through ``sim_bridge._hilwire.pack_sensors`` (C, the same
+        bytes) when it is built; a GNSS fix, and any reading the C leaves to Python, through
+        :meth:`frames_python`.
+        """
+        c = self._c
+        if c is None or r.gps is not None:
+            return self.frames_python(r)
+        fr = self.framer
+        mag_before, baro_before = self._mag, self._baro
+        bits = self._latch(r)
+        p_hpa, p_alt, temp = self._baro
+        data = c(r.time_usec, fr.seq, fr.sysid, fr.compid, tuple(r.accel), tuple(r.gyro), self._mag, p_hpa, p_alt,
+                 temp, bits, tuple(r.enc_lengths), tuple(r.enc_folds))
+        if data is None:
+            self._mag, self._baro = mag_before, baro_before     # frames_python latches them again
+            return self.frames_python(r)
+        fr.seq = (fr.seq + 2) & 0xFF
+        return data
+
+    def frames_python(self, r) -> bytes:
+        """:meth:`frames` packed in Python with the dialect's own layouts (the definition of the bytes)."""
         buf, pack, n = self._buf, self.framer.pack_into, 0
         for layout, vals in self.values(r):
             n = pack(buf, n, layout, vals)
@@ -261,6 +289,19 @@ class SensorEncoder:
             st = layout.struct
             out.append((layout.msgid, st.unpack(st.pack(*layout.to_wire(vals)))))
         return out
+
+
+def _c_sensor_packer(m):
+    """``sim_bridge._hilwire.pack_sensors`` configured for the dialect ``m``, or None (not built, another layout)."""
+    try:
+        from . import _hilwire
+    except ImportError:
+        return None
+    classes = (m.MAVLink_hil_sensor_message, m.MAVLink_prunefc_hil_encoders_message)
+    if [c.unpacker.format for c in classes] != ["<Q" + "f" * 13 + "IB", "<Q4f4f"]:
+        return None                                   # a layout the C does not know
+    _hilwire.configure_sensors([c.id for c in classes], [c.crc_extra for c in classes], sys.byteorder == "little")
+    return _hilwire.pack_sensors
 
 
 def gps_fields(t_usec: int, fix) -> tuple:

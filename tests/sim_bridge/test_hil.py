@@ -572,3 +572,27 @@ def test_engine_views_follow_the_state_without_copies_and_refuse_writes():
         assert np.array_equal(force, f) and np.array_equal(moment, mo)
     with pytest.raises(ValueError):
         x[0] = 1.0
+
+
+def test_c_sensor_frames_are_the_python_ones_byte_for_byte():
+    """A flight's readings (IMU every tick, magnetometer, barometer, GNSS fixes, moving arms) through both packers."""
+    plant = make_plant("paper", "c", 4)
+    plant.reset(position_ned=(0, 0, -2), on_ground=False)
+    suite = make_sensors(AF, None, 4, 3.0)
+    suite.reset(plant)
+    fast, ref = SensorEncoder(m), SensorEncoder(m, use_c=False)
+    if fast._c is None:
+        pytest.skip("sim_bridge._hilwire is not built")
+    fixes = 0
+    for k in range(600):
+        r = suite.sample(plant)
+        fixes += r.gps is not None
+        assert fast.frames(r) == ref.frames(r), k
+        plant.step([905.0, 895.0, 910.0, 890.0], [0.2 + 0.0002 * k] * 4, [0.002 * k] * 4)
+    assert fixes >= 3 and fast.framer.seq == ref.framer.seq
+    # a reading the C leaves to Python (not finite): the same bytes, and the same latched state after
+    from dataclasses import replace
+    r = replace(suite.sample(plant), accel=(math.nan, 0.0, -9.8))
+    assert fast.frames(r) == ref.frames(r)
+    r = suite.sample(plant)
+    assert fast.frames(r) == ref.frames(r)
