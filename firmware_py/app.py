@@ -175,6 +175,8 @@ class Firmware:
         self.params = self._build_params(config.param_file)
         self._apply_cli_overrides()
         self.state = MeasuredState()
+        if self._on_sensors:      # the drivers write into the estimator's own input struct: no copy a tick
+            self.state.sensors.bind(core.estimator.sens)
         self.clock = HilClock() if config.lockstep else MonotonicClock(wall)
         self.scheduler = Scheduler(wall)
         #: what the firmware reports, overwritten in place by the publishers below; telemetry reads only this

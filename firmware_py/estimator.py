@@ -148,7 +148,7 @@ class OnboardEstimator:
     def step(self, time_usec: int, sens) -> int:
         """One 1 ms tick on the readings ``sens`` (see the module docstring); returns the status bits."""
         e = self._est
-        if sens is self.sens:
+        if sens is self.sens or getattr(sens, "bound_to", None) is self.sens:    # the struct itself: no copy
             return e.step(time_usec, sens.updated)
         if isinstance(sens, np.ndarray):
             if sens.shape[0] > self._k.SENS_NFLOATS:

@@ -68,6 +68,24 @@ class SensorInput:
         self.rejected = 0          # readings refused (non-finite, no 3D fix)
         self.gps_raw: tuple | None = None   # the latest HIL_GPS wire fields as received (GPS_RAW_INT, status)
 
+    _sample = None
+
+    def bind(self, sample) -> None:
+        """From now on write every reading straight into ``sample``, the estimator's own input struct
+        (``OnboardEstimator.sens``), so that its step copies nothing; the readings so far go with them."""
+        for name in ("gyro", "accel", "mag", "gps_pos", "gps_vel"):
+            view = getattr(sample, name)
+            view[:] = getattr(self, name)
+            setattr(self, name, view)
+        sample.baro_alt, sample.gps_eph = self.baro_alt, self.gps_eph
+        sample.gps_epv, sample.gps_yaw = self.gps_epv, self.gps_yaw
+        self._sample = sample
+
+    @property
+    def bound_to(self):
+        """The estimator input struct this writes into (:meth:`bind`), or None."""
+        return self._sample
+
     @property
     def complete_time(self) -> int:
         """The time of the latest complete tick of readings, or -1."""
@@ -87,6 +105,8 @@ class SensorInput:
             h = altitude_from_pressure(f[10]) - HOME_ALT_M
             if math.isfinite(h):
                 self.baro_alt = F32(h)
+                if self._sample is not None:
+                    self._sample.baro_alt = self.baro_alt
                 self.updated |= SENS_BARO
             else:
                 self.rejected += 1
@@ -108,6 +128,9 @@ class SensorInput:
             deg = (yaw_cdeg % 36000) * 0.01
             self.gps_yaw = F32(math.radians(deg - 360.0 if deg > 180.0 else deg))
             self.updated |= SENS_GPS_YAW
+        if self._sample is not None:
+            smp = self._sample
+            smp.gps_eph, smp.gps_epv, smp.gps_yaw = self.gps_eph, self.gps_epv, self.gps_yaw
 
     def on_encoders(self, f: tuple) -> None:
         """``PRUNEFC_HIL_ENCODERS`` wire fields: time, length[4], fold[4]."""

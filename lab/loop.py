@@ -206,6 +206,7 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
         suite.reset(plant)
         sensor_fields = SensorEncoder(mavlink()).wire_fields
         sens = SensorInput()
+        sens.bind(core.estimator.sens)      # as the firmware does: the readings land in the estimator's struct
         feed = sens.feed
     p0 = plant.position_ned
     core.set_position_target(float(p0[0]), float(p0[1]), float(p0[2]), float(plant.euler[2]))
