@@ -59,6 +59,14 @@ MSG_PROTOCOL_VERSION = _m.MAVLINK_MSG_ID_PROTOCOL_VERSION
 #: so they move on at once); not in pymavlink's bundled common.xml, hence the numbers
 MSG_COMPONENT_INFORMATION = 395
 MSG_COMPONENT_METADATA = 397
+#: what QGroundControl asks every vehicle for on connect and this firmware does not implement: the
+#: standard-modes list (AVAILABLE_MODES, not in pymavlink's common.xml either) and a camera's description.
+#: UNSUPPORTED says "not here" (QGroundControl moves on: no mode list, no camera); DENIED would say the
+#: request itself was malformed
+MSG_AVAILABLE_MODES = 435
+MSG_CAMERA_INFORMATION = _m.MAVLINK_MSG_ID_CAMERA_INFORMATION
+_NOT_IMPLEMENTED = {MSG_COMPONENT_INFORMATION: "no component metadata", MSG_COMPONENT_METADATA: "no component metadata",
+                    MSG_AVAILABLE_MODES: "no standard modes list", MSG_CAMERA_INFORMATION: "no camera"}
 
 #: COMMAND_INT frames of DO_SET_HOME: altitude above mean sea level, or relative to the current home
 _FRAMES_AMSL = (_m.MAV_FRAME_GLOBAL, _m.MAV_FRAME_GLOBAL_INT)
@@ -292,8 +300,9 @@ class GcsHandler:
     def _request_message(self, link, msg_id: float) -> V.Outcome:
         if not math.isfinite(msg_id) or msg_id != round(msg_id) or msg_id < 0:
             return V.Outcome(V.DENIED, f"request message: bad id {msg_id:g}")
-        if int(msg_id) in (MSG_COMPONENT_INFORMATION, MSG_COMPONENT_METADATA):
-            return V.Outcome(V.UNSUPPORTED, f"request message: {int(msg_id)} unsupported (no component metadata)")
+        if int(msg_id) in _NOT_IMPLEMENTED:
+            return V.Outcome(V.UNSUPPORTED, f"request message: {int(msg_id)} unsupported "
+                                            f"({_NOT_IMPLEMENTED[int(msg_id)]})")
         msgs = self.fw.request(int(msg_id))
         if msgs is None:
             return V.Outcome(V.DENIED, f"request message: {int(msg_id)} not available")

@@ -19,7 +19,8 @@ The modes (numbers in :mod:`prunefc.conventions`, tables in docs/ground-stations
   (a request without a stream cannot be honoured: there is nothing to fly).
 - LAND, RTL: descend where it is; climb to ``RTL_ALT``, fly home, land.
   Neither is cancelled by a setpoint stream, only by an explicit mode change.
-- MISSION: refused until the firmware stores missions.
+- MISSION: flies the stored mission (firmware_py.auto); armed, a mission stored, and on the
+  ground only when its current item takes off.
 """
 from __future__ import annotations
 

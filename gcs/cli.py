@@ -67,7 +67,8 @@ def _add_commands(sub) -> None:
     p = sub.add_parser("status", help="print one telemetry line and exit")
     p = sub.add_parser("mission", help="FILE: run a file of these commands, one per line ('#' comments); "
                                        "upload FILE | download FILE | start [FILE]: the vehicle's mission as a "
-                                       "QGC WPL 110 file (MAVProxy's wp load/save format)")
+                                       "QGC WPL 110 file (MAVProxy's wp load/save format) or a QGroundControl "
+                                       ".plan (by the extension, or for upload by the content)")
     p.add_argument("words", nargs="+", metavar="[upload|download|start] FILE")
 
 
@@ -199,14 +200,16 @@ class _Runner:
         if action == "script":
             self._mission_script(file)
             return
-        from .waypoints import read_waypoints, write_waypoints
+        from .plan import read_mission_notes, write_mission
         if action == "download":
             items = self.v.mission_download()
-            write_waypoints(file, items)
+            write_mission(file, items)
             self.say(f"downloaded {len(items)} mission items to {file}")
             return
         if file is not None:
-            items = read_waypoints(file)
+            items, notes = read_mission_notes(file)
+            for note in notes:
+                self.say(f"{file}: {note}")
             self.v.mission_upload(items)
             self.say(f"uploaded {len(items)} mission items from {file}")
         if action == "start":
@@ -261,6 +264,15 @@ def main(argv: list[str] | None = None) -> int:
         if action != "download" and file is not None and not Path(file).is_file():
             print(f"prunefc gcs: mission file {file} not found", file=sys.stderr)
             return 2
+        if action in ("upload", "start") and file is not None:
+            # a malformed file is bad usage: said before connecting, not after a vehicle was found
+            from .plan import read_mission
+            from .waypoints import WaypointFileError
+            try:
+                read_mission(file)
+            except WaypointFileError as exc:
+                print(f"prunefc gcs: {exc}", file=sys.stderr)
+                return 2
     key = None
     if args.signing_key:
         from prunefc.signing import load_signing_key

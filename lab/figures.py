@@ -290,3 +290,47 @@ def fig_pruning(results: Sequence, scn: Scenario, path) -> Path:
         ax.legend(fontsize=8)
     fig.suptitle(f"{scn.figure}: pruning contact force (shaded: contact)")
     return _save(fig, path)
+
+
+def fig_mission(results: Sequence, scn: Scenario, path) -> Path:
+    """A mission flight: the flown path from above with the mission's points (numbered by item), the
+    altitude over time with the times the firmware reported each item reached, and arm 1's fold."""
+    fig = plt.figure(figsize=(11, 6.5))
+    top = fig.add_subplot(1, 2, 1)
+    alt = fig.add_subplot(2, 2, 2)
+    arms = fig.add_subplot(2, 2, 4, sharex=alt)
+    for r in results:
+        tr = r.trajectory
+        style = STYLE.get(r.controller, {})
+        top.plot(tr.position[:, 1], tr.position[:, 0], label=_label(r), **style)
+        alt.plot(tr.time, -tr.position[:, 2], label=_label(r), **style)
+        arms.plot(tr.time, np.degrees(tr.fold_angles[:, 0]), label=f"{_label(r)} fold arm 1", **style)
+    rows = (results[0].mission or {}).get("items", []) if results else []
+    # items at the same point (a waypoint, then the loiter that cuts there) share one label: "1, 3"
+    at: dict[tuple, list[int]] = {}
+    for r in rows:
+        if r["point_ned"] is not None:
+            at.setdefault(tuple(round(v, 3) for v in r["point_ned"]), []).append(r["seq"])
+    if at:
+        xy = np.array(list(at))
+        top.plot(xy[:, 1], xy[:, 0], "ks", ms=7, mfc="none", label="mission points (item numbers)")
+        for p, seqs in at.items():
+            top.annotate(", ".join(map(str, seqs)), (p[1], p[0]), textcoords="offset points", xytext=(6, 4),
+                         fontsize=8)
+    for r in rows:
+        if r["reached_t_s"] is not None:
+            alt.axvline(r["reached_t_s"], color="0.6", lw=0.6, ls=":")
+            alt.annotate(str(r["seq"]), (r["reached_t_s"], 0.0), textcoords="offset points", xytext=(2, 2),
+                         fontsize=7, color="0.4")
+    top.set_xlabel("east y (m)")
+    top.set_ylabel("north x (m)")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_title("path from above")
+    alt.set_ylabel(f"altitude (m)\n(dotted: item reached, {_label(results[0]) if results else ''})")
+    arms.set_ylabel("fold angle (deg)")
+    arms.set_xlabel("time (s)")
+    for ax in (top, alt, arms):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{scn.name}: {Path(scn.mission).name if scn.mission else ''} flown through MAVLink")
+    return _save(fig, path)

@@ -10,6 +10,11 @@ table next to float32.
 By default every run goes through the real processes in MAVLink lockstep
 (:mod:`lab.runner_mavlink`); ``--transport inprocess`` gives the same
 trajectories in one process (tests/lab/test_runner.py checks they are equal).
+
+A scenario that flies a mission (``pruning-mission``: the shipped pruning
+mission) runs only through MAVLink, for each controller with the float32
+kernels; under ``--transport inprocess`` it is left out with a note in the
+report (named explicitly in ``--scenarios``, it is refused).
 """
 from __future__ import annotations
 
@@ -44,6 +49,8 @@ PAPER_CLAIMS = {
     "wind-4": "Fig. 14 (4): + steady [-3, 3, 0]: PID, LQR 'significantly higher'; ADRC at the desired height",
     "eso-disturbance": "Fig. 15: ESO 'good disturbance observation'; direction consistent with the wind force",
     "pruning-force": "Fig. 16: pitch 'has a slight tremor' during 3.0-3.6 s, attitude 'still in control'",
+    "pruning-mission": "not in the paper: its pruning task as a MAVLink mission (to the branch, fold arm 1, cut, "
+                       "return, land), flown by the firmware's MISSION mode",
 }
 
 #: figure file -> (scenarios, controllers shown, plotting function name, extra)
@@ -61,6 +68,7 @@ FIGURES = (
     ("fig14_wind.png", ("wind-1", "wind-2", "wind-3", "wind-4"), ("adrc", "pid", "lqr")),
     ("fig15_eso.png", ("eso-disturbance",), ("adrc",)),
     ("fig16_pruning.png", ("pruning-force",), ("adrc", "pid", "lqr")),
+    ("mission_pruning.png", ("pruning-mission",), ("adrc", "pid", "lqr")),
 )
 
 #: keep every n-th sample of a trajectory for the figures (10 ms: finer than any plotted detail)
@@ -110,12 +118,20 @@ def run_all(names, controllers, fixed: bool, quick: bool, transport: str, progre
 
     ``with_truth`` adds the float32 ADRC on the plant's true state, keyed ``(name, "adrc", TRUTH_KEY)``.
     """
+    notes = []
+    missions = [n for n in names if load_scenario(n).is_mission]
+    if missions and transport != "mavlink":
+        notes.append(f"{', '.join(missions)}: not run (a mission runs only through MAVLink: the firmware's mission "
+                     f"logic has no in-process twin; run without --transport inprocess)")
+        names = [n for n in names if n not in missions]
     jobs = [(n, c, "float32") for n in names for c in controllers]
+    # a mission's variants add nothing its float32 flight does not show: the kernels' and the estimate's
+    # effect are measured on the paper's experiments
     if fixed and "adrc" in controllers:
-        jobs += [(n, "adrc", "fixed") for n in names]
+        jobs += [(n, "adrc", "fixed") for n in names if n not in missions]
     if with_truth and "adrc" in controllers:
-        jobs += [(n, "adrc", TRUTH_KEY) for n in names]
-    results, notes = {}, []
+        jobs += [(n, "adrc", TRUTH_KEY) for n in names if n not in missions]
+    results = {}
     try:
         from tqdm import tqdm
         bar = tqdm(jobs, desc="reproduce", unit="run", disable=not progress, file=sys.stderr)
@@ -164,8 +180,15 @@ def draw_figures(results, figdir: Path) -> list[Path]:
             F.fig_eso(rs[0], scn, path, mass)
         elif fname.startswith("fig16"):
             F.fig_pruning(rs, scn, path)
+        elif fname.startswith("mission_"):
+            F.fig_mission(rs, scn, path)
         written.append(path)
     return written
+
+
+#: mission metrics that count items, and those that are yes (1) / no (0)
+COUNT_METRICS = ("mission_items", "mission_items_reached")
+FLAG_METRICS = ("mission_landed", "mission_disarmed")
 
 
 def _fmt(v, metric: str) -> str:
@@ -173,6 +196,10 @@ def _fmt(v, metric: str) -> str:
         return "-"
     if not math.isfinite(v):
         return "never"
+    if metric in COUNT_METRICS:
+        return f"{v:.0f}"
+    if metric in FLAG_METRICS:
+        return "yes" if v >= 0.5 else "no"
     if metric.endswith("_m"):
         return f"{v * 100:.2f} cm"
     if metric.endswith("_deg"):
@@ -246,11 +273,27 @@ def write_report(results, names, controllers, path: Path, meta: dict, figures: l
     for (name, ctl, _), r in results.items():
         lines.append(f"| {name} | {ctl} | {r.kernels} | {r.state_source} | {r.transport} | {r.ticks} | "
                      f"{r.wall_time_s:.1f} | {r.deadline_misses} |")
+    lines += _mission_lines(results)
     if meta.get("notes"):
         lines += ["", "## Notes", ""] + [f"- {n}" for n in meta["notes"]]
     if figures:
         lines += ["", "## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures]
     path.write_text("\n".join(lines) + "\n")
+
+
+def _mission_lines(results) -> list[str]:
+    """A table per mission run: every item, when the firmware reported it reached, its position error."""
+    lines = []
+    for (name, ctl, _), r in results.items():
+        if not r.mission:
+            continue
+        lines += ["", f"## Mission {name} ({ctl}): {Path(r.mission['file']).name}", "",
+                  "| item | command | point (NED, m) | reached at | error there | closest |", "|---|---|---|---|---|---|"]
+        for it in r.mission["items"]:
+            point = "-" if it["point_ned"] is None else "[" + ", ".join(f"{v:.2f}" for v in it["point_ned"]) + "]"
+            lines.append(f"| {it['seq']} | {it['command']} | {point} | {_fmt(it['reached_t_s'], '_s')} | "
+                         f"{_fmt(it['error_m'], '_m')} | {_fmt(it.get('closest_m'), '_m')} |")
+    return lines
 
 
 def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
@@ -264,6 +307,13 @@ def main(argv: list[str] | None = None, wall: WallClock = SYSTEM) -> int:
     if bad or badc:
         print(f"prunefc reproduce: unknown scenario(s) {bad} / controller(s) {badc}", file=sys.stderr)
         return 2
+    if args.scenarios and args.transport != "mavlink":
+        for n in names:
+            try:
+                runner.check_transport(load_scenario(n), args.transport)
+            except runner.MissionScenarioError as exc:
+                print(f"prunefc reproduce: {exc}", file=sys.stderr)
+                return 2
     out = Path(args.out)
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,11 @@ Two transports give the same :class:`RunResult`:
   (:mod:`lab.runner_mavlink`, when the processes and the sim's
   hold-at-event mechanism are available).
 
+A scenario that flies a **mission** (its ``mission`` key) runs only through
+MAVLink: the modes and the mission logic live in the firmware process and the
+in-process loop has none, so ``inprocess`` refuses it
+(:class:`MissionScenarioError`) rather than fly something else.
+
 Either way the metrics are computed here, from the recorded trajectory
 (telemetry plus the plant's ground truth), by the pure functions of
 :mod:`lab.metrics`.  How each metric is defined for a scenario is written
@@ -18,13 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from prunefc.airframe import Airframe, load_airframe
 from prunefc.conventions import SETPOINT_POSITION
-from prunefc.scenario import Scenario, load_scenario
+from prunefc.scenario import Scenario, ScenarioError, load_scenario
 from prunefc.wallclock import SYSTEM, WallClock
 
 from . import metrics as M
@@ -48,6 +54,29 @@ ESO_MIN_STD = 0.01
 PRE_EVENT_WINDOW_S = 1.0
 
 
+class MissionScenarioError(ValueError):
+    """A mission scenario asked of a transport that cannot fly it (the in-process loop has no vehicle logic)."""
+
+
+def check_transport(scn: Scenario, transport: str) -> None:
+    """:class:`MissionScenarioError` when ``scn`` flies a mission and ``transport`` is not ``mavlink``;
+    :class:`~prunefc.scenario.ScenarioError` when its mission file cannot be read."""
+    if not scn.is_mission:
+        return
+    if transport != "mavlink":
+        raise MissionScenarioError(
+            f"scenario {scn.name} flies a mission ({Path(scn.mission).name}): the firmware's modes and mission "
+            f"logic run only in the firmware process, so it runs only through MAVLink (transport 'mavlink', "
+            f"not {transport!r})")
+    # a malformed mission file is the scenario's error, said before any process starts
+    from gcs.plan import read_mission
+    from gcs.waypoints import WaypointFileError
+    try:
+        read_mission(scn.mission)
+    except WaypointFileError as exc:
+        raise ScenarioError(f"{scn.source}: its mission cannot be read: {exc}") from None
+
+
 @dataclass
 class RunResult:
     """One scenario run: identification, run statistics, metrics and the recorded trajectory."""
@@ -65,6 +94,8 @@ class RunResult:
     quick: bool = False
     notes: list[str] = field(default_factory=list)
     state_source: str = "estimated"
+    #: a mission scenario's item-by-item record (lab.runner_mavlink.mission_record); None otherwise
+    mission: dict | None = None
 
     def to_json(self, extra: bool = False) -> dict[str, Any]:
         """The JSON record of ``prunefc scenario --json``: exactly the documented keys (docs/results.md; non-finite numbers
@@ -76,6 +107,8 @@ class RunResult:
             "deadline_misses": int(self.deadline_misses),
             "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
         }
+        if self.mission is not None:
+            doc["mission"] = self.mission
         if extra:
             doc.update(quick=self.quick, notes=list(self.notes))
         return doc
@@ -162,6 +195,7 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, kernel
     check_kernels(kernels)
     if transport not in TRANSPORTS:
         raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
+    check_transport(scn, transport)
     state_source = state_source or getattr(scn, "state_source", None) or "estimated"
     if state_source not in STATE_SOURCES:
         raise ValueError(f"state_source must be one of {STATE_SOURCES}, got {state_source!r}")
@@ -188,14 +222,19 @@ def run_scenario(scenario: Scenario | str, controller: str | None = None, kernel
     # state, telemetry samples every 10 ms), so that both transports give the same metrics to the bit;
     # the result keeps the full-precision trajectory for plots
     scored = traj
+    extra: dict[str, float | None] = {}
     if transport == "inprocess":
         from .runner_mavlink import as_carried
         scored = as_carried(traj)
+    elif scn.is_mission:
+        extra = runner_mavlink.mission_metrics(traj)
     result = RunResult(scenario=scn.name, controller=controller, kernels=kernels, transport=transport,
                        sim_time_s=float(len(traj.time)) * 0.001, wall_time_s=wall, ticks=len(traj.time),
-                       deadline_misses=misses, metrics=compute_metrics(scn, scored, af) | mcu_metrics(traj),
+                       deadline_misses=misses,
+                       metrics=compute_metrics(scn, scored, af) | mcu_metrics(traj) | extra,
                        trajectory=traj,
-                       quick=quick, notes=notes, state_source=state_source)
+                       quick=quick, notes=notes, state_source=state_source,
+                       mission=getattr(traj, "mission", None))
     return result
 
 
@@ -414,6 +453,12 @@ FLOORS: tuple[tuple[str, str, float, str], ...] = (
     ("wind-4", "z_rmse_m", 0.05, "<"),
     ("eso-disturbance", "eso_corr", 0.9, ">="),
     ("pruning-force", "pitch_recovery_s", 1.5, "<="),
+    # the mission: every item reached, landed where it was sent (the RTK estimate's few cm plus the
+    # landing's drift) and disarmed
+    ("pruning-mission", "mission_items_reached", 7.0, ">="),
+    ("pruning-mission", "mission_land_err_m", 0.25, "<"),
+    ("pruning-mission", "mission_landed", 1.0, ">="),
+    ("pruning-mission", "mission_disarmed", 1.0, ">="),
 )
 
 #: the floors on the estimated state (the default): the same experiments, bounded by what the sensors allow.

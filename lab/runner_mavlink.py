@@ -31,6 +31,16 @@ switched off for scenarios that use them; a hovering start arms with the force
 flag (param2 = 21196).  :func:`inprocess_equivalent` runs the
 in-process loop with exactly the MAVLink run's schedule, which a test compares
 tick for tick.
+
+A **mission scenario** (``mission = FILE``) has no schedule: at the hold of tick 1
+the ground station uploads the file's items with the gcs library's mission
+protocol, arms and sends ``MAV_CMD_MISSION_START``; the firmware then flies the
+items itself in its MISSION mode until the scenario's duration.  The firmware's
+``MISSION_ITEM_REACHED`` messages are recorded, each timed by the telemetry
+sample (``LOCAL_POSITION_NED``, every 10 ms) that came just before it, and the
+armed flag of every tick by the firmware's own ``HIL_ACTUATOR_CONTROLS`` in the
+sim's tlog; :func:`mission_metrics` scores the flight from those and the plant's
+truth.  It has no in-process twin (the vehicle logic lives in the firmware).
 """
 from __future__ import annotations
 
@@ -63,6 +73,15 @@ FORCE_MAGIC = 21196
 #: wall-clock limits
 START_TIMEOUT_S = 30.0
 RUN_TIMEOUT_S = 900.0
+#: HIL_ACTUATOR_CONTROLS.mode bit of an armed vehicle (MAV_MODE_FLAG_SAFETY_ARMED)
+SAFETY_ARMED = 128
+#: the firmware's land detector (LND_HEIGHT, its ground speed): what "landed" means for a mission's end
+LANDED_HEIGHT_M = 0.15
+LANDED_SPEED_MS = 0.3
+#: mission commands whose point the vehicle flies to and holds (their position error is scored)
+_NAV_WAYPOINT, _NAV_LOITER_TIME, _NAV_LAND, _NAV_TAKEOFF = 16, 19, 21, 22
+_LOCAL_NED = 1
+_RELATIVE_FRAMES = (3, 6)
 
 
 @dataclass
@@ -73,13 +92,22 @@ class MavTrajectory(loop.Trajectory):
     est_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: with the processor in the loop: the worst tick the firmware's PRUNEFC_TIMING reported (cycles)
     mcu_cycles_max_reported: int | None = None
+    #: whether the firmware said it was armed, every tick (its HIL_ACTUATOR_CONTROLS mode flags)
+    armed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: a mission scenario's record (:func:`mission_record`): items, points, reach times; None otherwise
+    mission: dict | None = None
 
 
 def command_plan(scn: Scenario, af: Airframe) -> list[tuple[float, list[tuple]]]:
     """The hold times and, at each, the loop-schedule entries to issue there (arm first).
 
-    Entries are :func:`lab.schedule.loop_schedule`'s; those at t < 1 ms move to 1 ms.
+    Entries are :func:`lab.schedule.loop_schedule`'s; those at t < 1 ms move to 1 ms.  A mission
+    scenario has one hold, at 1 ms: upload its mission, arm, start it (the firmware flies the rest).
     """
+    if scn.is_mission:
+        # upload, arm, start: the firmware flies the items from here on (no schedule)
+        t = FIRST_COMMAND_T
+        return [(t, [(t, "mission_upload", (scn.mission,)), (t, "arm", (False,)), (t, "mission_start", ())])]
     # a hovering start arms in the air: ARM with param2 = 21196 (force), as PX4 has it
     plan: dict[float, list[tuple]] = {FIRST_COMMAND_T: [(FIRST_COMMAND_T, "arm", (bool(scn.initial_hover),))]}
     for t, kind, args in loop_schedule(scn, af):
@@ -96,6 +124,8 @@ def inprocess_equivalent(scn: Scenario, af: Airframe, controller: str, kernels: 
     :func:`lab.loop.run` (e.g. ``plant``: a plant of another airframe than the
     controller's, for model-error studies).
     """
+    if scn.is_mission:
+        raise ValueError(f"{scn.name} flies a mission: the firmware's mission logic has no in-process twin")
     f32 = lambda v: float(np.float32(v))  # noqa: E731
     sched = []
     for _, entries in command_plan(scn, af):
@@ -175,6 +205,8 @@ def run(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: fl
         telemetry, elapsed, notes = _fly(scn, af, controller, kernels, duration, params, plan, work, wall, sensing)
         traj = _from_logs(work / "sim.tlog", telemetry, scn, af, plan, duration, controller, kernels)
         traj.state_source = sensing.state_source
+        if scn.is_mission:
+            traj.mission = mission_record(scn, traj, telemetry)
     finally:
         if keep_dir:
             shutil.copytree(work, keep_dir, dirs_exist_ok=True)
@@ -210,7 +242,8 @@ def _fly(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: f
         sim_args += ["--sensor-noise-scale", repr(float(sensing.noise_scale))]
     for t, _ in plan:
         sim_args += ["--hold-at", f"{t:.6f}"]
-    telemetry: dict[str, list] = {"eso": [], "att": [], "timing": [], "lpos": [], "attitude": []}
+    telemetry: dict[str, list] = {"eso": [], "att": [], "timing": [], "lpos": [], "attitude": [], "reached": [],
+                                  "landed_state": [], "heartbeat_armed": []}
     notes: list[str] = []
     v = sc = stack = None
     t0 = wall.perf_counter()
@@ -257,6 +290,8 @@ def _fly(scn: Scenario, af: Airframe, controller: str, kernels: str, duration: f
             raise RuntimeError(f"sim exited with {stack.sim.returncode}: {stack.log_tail('sim')}")
         elapsed = wall.perf_counter() - t0
         wall.sleep(0.05)   # the last telemetry datagrams
+        if scn.is_mission:
+            telemetry["heartbeat_armed"].append(bool(v.armed))
     except (StackError, GcsError, subprocess.TimeoutExpired) as exc:
         logs = "" if stack is None else (f"\n--- sim:\n{stack.log_tail('sim')}\n"
                                          f"--- firmware:\n{stack.log_tail('firmware')}")
@@ -287,6 +322,12 @@ def _capture(msg, telemetry: dict) -> None:
         telemetry["lpos"].append((int(msg.time_boot_ms), (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)))
     elif t == "ATTITUDE":
         telemetry["attitude"].append((int(msg.time_boot_ms), (msg.roll, msg.pitch, msg.yaw)))
+    elif t == "MISSION_ITEM_REACHED":
+        # no time in the message: the telemetry sample just before it (the firmware sends both in tick order)
+        last = telemetry["lpos"][-1][0] if telemetry["lpos"] else 0
+        telemetry["reached"].append((last, int(msg.seq)))
+    elif t == "EXTENDED_SYS_STATE":
+        telemetry["landed_state"].append(int(msg.landed_state))
 
 
 def _issue(v, m, af: Airframe, kind: str, args: tuple) -> None:
@@ -320,6 +361,13 @@ def _issue(v, m, af: Airframe, kind: str, args: tuple) -> None:
         arm, length, fold = args
         v.deform(0 if arm is None else arm + 1, length, math.degrees(fold))
         return
+    if kind == "mission_upload":
+        from gcs.plan import read_mission
+        v.mission_upload(read_mission(args[0]))
+        return
+    if kind == "mission_start":
+        v.mission_start()
+        return
     raise GcsError(f"schedule entry {kind} cannot be sent over MAVLink")
 
 
@@ -347,6 +395,7 @@ def _from_logs(tlog_path: Path, telemetry: dict, scn: Scenario, af: Airframe, pl
     pos, vel, euler, rotor_cmd = nan(3), nan(3), nan(3), nan(4)
     lengths, folds, len_cmd, fold_cmd = nan(4), nan(4), nan(4), nan(4)
     dforce, dmoment = nan(3), nan(3)
+    armed = np.zeros(n, dtype=bool)
     for _, msg in read_tlog(tlog_path):
         t = msg.get_type()
         k = int(getattr(msg, "time_usec", -1)) // 1000
@@ -360,6 +409,7 @@ def _from_logs(tlog_path: Path, telemetry: dict, scn: Scenario, af: Airframe, pl
             dforce[k], dmoment[k] = msg.force_ned, msg.moment_body
         elif t == "HIL_ACTUATOR_CONTROLS":
             rotor_cmd[k] = hilcodec.decode_rotor_controls(np.array(msg.controls[:4], dtype=np.float32), af.speed_max)
+            armed[k] = bool(int(msg.mode) & SAFETY_ARMED)
         elif t == "PRUNEFC_HIL_ARM_CONTROLS":
             len_cmd[k], fold_cmd[k] = msg.length, msg.fold
     missing = int(np.isnan(pos[:, 0]).sum())
@@ -404,4 +454,113 @@ def _from_logs(tlog_path: Path, telemetry: dict, scn: Scenario, af: Airframe, pl
         rotor_cmd=rotor_cmd, est_position=est_pos, est_velocity=est_vel, est_euler=est_euler, arm_lengths=lengths, fold_angles=folds, arm_length_cmd=len_cmd, fold_cmd=fold_cmd,
         eso_z3=eso, dist_force=dforce, dist_moment=dmoment, setpoint=setpoint, att_ref=att_ref, mode=mode,
         flags=np.zeros(n, dtype=np.int32), controller=controller, kernels=kernels, eso_valid=valid,
-        est_valid=est_valid)
+        est_valid=est_valid, armed=armed)
+
+
+# ---------------------------------------------------------------- missions
+def mission_points(scn: Scenario, items) -> list[tuple[float, float, float] | None]:
+    """Each item's point in the plant's local NED frame (None: no point, or "here" as x = y = 0 says).
+
+    Global points go through the fixed home of :mod:`prunefc.geodesy` (the firmware's origin, the
+    plant's (0, 0, 0)); a relative altitude is above the start, where the firmware takes home at arming.
+    """
+    from prunefc.geodesy import HOME_ALT_M, ned_from_geodetic
+    out: list[tuple[float, float, float] | None] = []
+    z0 = scn.initial_position_ned[2]
+    for w in items:
+        if w.command not in (_NAV_WAYPOINT, _NAV_LOITER_TIME, _NAV_LAND, _NAV_TAKEOFF) or \
+                (w.frame != _LOCAL_NED and w.x == 0 and w.y == 0):
+            out.append(None)
+            continue
+        if w.frame == _LOCAL_NED:
+            out.append((float(w.x), float(w.y), float(w.z)))
+            continue
+        n, e, _ = ned_from_geodetic(w.x, w.y, HOME_ALT_M)
+        down = z0 - w.z if w.frame in _RELATIVE_FRAMES else HOME_ALT_M - w.z
+        out.append((n, e, down))
+    return out
+
+
+def mission_record(scn: Scenario, traj: MavTrajectory, telemetry: dict) -> dict:
+    """What a mission flight did, item by item: the file, every item's point (local NED), when the firmware
+    said it was reached and the true position error there; and the end state (armed, landed)."""
+    from gcs.plan import read_mission
+    items = read_mission(scn.mission)
+    points = mission_points(scn, items)
+    n = len(traj.time)
+    reached: dict[int, int] = {}
+    for t_ms, seq in telemetry["reached"]:
+        reached.setdefault(seq, min(max(t_ms, 0), n - 1))      # the first report of each item
+    rows = []
+    k_prev = int(round(FIRST_COMMAND_T * 1000))
+    for w, p in zip(items, points):
+        k = reached.get(w.seq)
+        err = closest = None
+        # the points flown to and held are scored where the firmware said it reached them (within the
+        # acceptance radius by its estimate, so that bounds the error) and by the closest the vehicle came
+        # on the way; a takeoff is done at 90 % of its height and a landing is judged where it ends
+        if k is not None and p is not None and w.command in (_NAV_WAYPOINT, _NAV_LOITER_TIME):
+            d = np.linalg.norm(traj.position[k_prev:k + 1] - np.asarray(p), axis=1)
+            err, closest = float(d[-1]), float(d.min())
+        rows.append({"seq": w.seq, "command": w.command, "point_ned": None if p is None else [float(v) for v in p],
+                     "reached_t_s": None if k is None else round(k * 0.001, 6), "error_m": err,
+                     "closest_m": closest})
+        k_prev = k if k is not None else k_prev
+    landed_states = telemetry["landed_state"]
+    return {"file": str(scn.mission), "items": rows, "start_t_s": FIRST_COMMAND_T,
+            "ground_z": float(scn.initial_position_ned[2]),
+            "landed_state": landed_states[-1] if landed_states else None,
+            "heartbeat_armed": telemetry["heartbeat_armed"][-1] if telemetry["heartbeat_armed"] else None}
+
+
+def mission_metrics(traj) -> dict[str, float | None]:
+    """The metrics of a mission flight (:data:`prunefc.scenario.MISSION_METRICS`); empty for another run.
+
+    - ``mission_items``, ``mission_items_reached``: the items, and those the firmware reported reached
+      (``MISSION_ITEM_REACHED``), in order from the first;
+    - ``mission_time_s``: from the mission start to the disarm after its landing (a mission without a
+      landing: to its last item); None when it did not get there;
+    - ``mission_wp_err_max_m``: the largest distance of the true position from a waypoint's (or loiter's)
+      point at the tick the firmware reported it reached;
+    - ``mission_land_err_m``: horizontal distance of the final true position from where the landing was
+      to be (the land item's point, or the last point flown to before it);
+    - ``mission_landed``: 1 when the run ends on the ground (within ``LND_HEIGHT`` of the ground it started on,
+      slower than 0.3 m/s) and the firmware's last EXTENDED_SYS_STATE says ON_GROUND, else 0;
+    - ``mission_disarmed``: 1 when the firmware ends disarmed (its last actuator frame and HEARTBEAT), else 0.
+    """
+    rec = getattr(traj, "mission", None)
+    if not rec:
+        return {}
+    rows = rec["items"]
+    in_order = 0
+    for r in rows:
+        if r["reached_t_s"] is None:
+            break
+        in_order += 1
+    t = traj.time
+    armed = traj.armed
+    land_seq = next((r["seq"] for r in rows if r["command"] == _NAV_LAND), None)
+    t_done = None
+    if in_order == len(rows) and rows:
+        t_last = max(r["reached_t_s"] for r in rows)
+        if land_seq is None:
+            t_done = t_last
+        else:
+            after = np.flatnonzero((t >= t_last - 1e-9) & ~armed)
+            t_done = float(t[after[0]]) if len(after) else None
+    errs = [r["error_m"] for r in rows if r["error_m"] is not None]
+    land_err = None
+    if land_seq is not None:
+        target = rows[land_seq]["point_ned"] or next(
+            (r["point_ned"] for r in reversed(rows[:land_seq]) if r["point_ned"] is not None), None)
+        if target is not None:
+            land_err = float(math.hypot(traj.position[-1][0] - target[0], traj.position[-1][1] - target[1]))
+    z0 = rec["ground_z"]
+    on_ground = abs(float(traj.position[-1][2]) - z0) <= LANDED_HEIGHT_M and \
+        float(np.linalg.norm(traj.velocity[-1])) < LANDED_SPEED_MS
+    landed = on_ground and rec.get("landed_state") == 1        # MAV_LANDED_STATE_ON_GROUND
+    disarmed = len(armed) > 0 and not bool(armed[-1]) and rec.get("heartbeat_armed") is False
+    return {"mission_items": float(len(rows)), "mission_items_reached": float(in_order),
+            "mission_time_s": None if t_done is None else t_done - rec["start_t_s"],
+            "mission_wp_err_max_m": max(errs) if errs else None, "mission_land_err_m": land_err,
+            "mission_landed": float(landed), "mission_disarmed": float(disarmed)}

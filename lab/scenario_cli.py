@@ -27,7 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "image in the emulated microcontroller (docs/pil.md)")
     p.add_argument("--inprocess", action="store_true",
                    help="run FlightCore and Plant in this process (no sockets) instead of the "
-                        "firmware and sim processes in MAVLink lockstep")
+                        "firmware and sim processes in MAVLink lockstep (not for a mission scenario: "
+                        "the mission logic is in the firmware process)")
     p.add_argument("--json", metavar="FILE", help="write the result record as JSON ('-' = stdout)")
     p.add_argument("--plot", metavar="FILE", help="write a PNG of the run (position, attitude, arms, ESO)")
     p.add_argument("--quick", action="store_true", help="the scenario's short variant (quick_duration_s)")
@@ -95,6 +96,11 @@ def summary(result: runner.RunResult, report: list[str]) -> str:
         for metric, bound, op, value, ok in runner.floor_checks(result):
             verdict = "not measured by this transport" if ok is None else "ok" if ok else "MISSED"
             lines.append(f"  floor {metric} {op} {bound:g}: {_fmt(value)} {verdict}")
+    for it in (result.mission or {}).get("items", []):
+        when = "not reached" if it["reached_t_s"] is None else f"reached at {it['reached_t_s']:.2f} s"
+        err = "" if it["error_m"] is None else f", {it['error_m'] * 100:.1f} cm from its point " \
+                                               f"(closest {it['closest_m'] * 100:.1f} cm)"
+        lines.append(f"  mission item {it['seq']} (command {it['command']}): {when}{err}")
     lines += [f"  note: {n}" for n in result.notes]
     return "\n".join(lines)
 
@@ -112,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
         result = runner.run_scenario(scn, controller=args.controller, kernels=args.kernels,
                                      transport=transport, quick=args.quick, state_source=args.state_source,
                                      sensor_noise_scale=args.sensor_noise_scale)
+    except (runner.MissionScenarioError, ScenarioError) as exc:
+        print(f"prunefc scenario: {exc}", file=sys.stderr)
+        return 2
     except ImportError as exc:          # e.g. fixed-point kernels not built
         print(f"prunefc scenario: {exc}", file=sys.stderr)
         return 3
@@ -130,7 +139,10 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.json).write_text(text + "\n")
     if args.plot:
         from . import figures
-        figures.plot_run(result, scn, args.plot)
+        if scn.is_mission:
+            figures.fig_mission([result], scn, args.plot)      # the path and the items, not setpoint steps
+        else:
+            figures.plot_run(result, scn, args.plot)
     return 0
 
 

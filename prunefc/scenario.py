@@ -40,6 +40,18 @@ file means the same thing, and fails the same way, wherever it is read::
 ``Scenario.sensors``): the sensor models live on the sim side, which validates it
 with ``sim_bridge.sensor_models.SensorSpec.from_mapping`` (prunefc imports none of
 ours); here it is only checked to be a table.
+
+A scenario may fly a **mission** instead of a schedule of events::
+
+    mission = "pruning.waypoints"      # prunefc/missions/, or a path relative to this file
+
+The mission's items (QGC WPL 110 or a QGroundControl ``.plan``) are read by the
+ground station that uploads them (prunefc reads no mission format: it imports
+none of ours), so here the key is only resolved to a file that exists.  The
+vehicle logic that flies a mission lives in the firmware process, so a mission
+scenario runs only through MAVLink (the runner refuses it in process).  It has
+no ``[[events]]`` (the firmware refuses setpoints while it flies the mission)
+and starts at rest on the ground (its first item takes off).
 """
 from __future__ import annotations
 
@@ -51,11 +63,18 @@ from typing import Any
 import tomllib
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
+#: the bundled missions a scenario's ``mission`` key may name without a path
+MISSION_DIR = Path(__file__).with_name("missions")
+#: the file formats a mission may be in (read by gcs.plan.read_mission)
+MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
 
 EVENT_TYPES = ("position", "attitude", "deform")
 METRICS = ("pos_err_final_m", "pos_dev_max_m", "z_rmse_m", "att_dev_max_deg", "overshoot_pct",
            "settling_time_s", "eso_corr", "pitch_recovery_s", "est_pos_rmse_m", "est_vel_rmse_mps",
            "est_att_rmse_deg", "rotor_jitter_rad_s", "rotor_sat_frac")
+#: the metrics of a mission scenario (lab.runner_mavlink.mission_metrics defines them)
+MISSION_METRICS = ("mission_items", "mission_items_reached", "mission_time_s", "mission_wp_err_max_m",
+                   "mission_land_err_m", "mission_landed", "mission_disarmed")
 
 
 class ScenarioError(ValueError):
@@ -150,6 +169,13 @@ class Scenario:
     quick_duration_s: float
     metrics: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, Any] = field(default_factory=dict)    #: raw ``[sensors]`` table (docs/sensors.md)
+    #: the mission file this scenario flies (absolute path), None for a schedule of events
+    mission: str | None = None
+
+    @property
+    def is_mission(self) -> bool:
+        """Whether this scenario flies a mission (MAVLink only) rather than a schedule of events."""
+        return self.mission is not None
 
     @property
     def target(self) -> tuple[float, float, float]:
@@ -261,13 +287,39 @@ def resolve(name_or_path: str | Path) -> Path:
     return candidate
 
 
-def list_scenarios() -> list[str]:
-    """Names of the bundled scenarios, in the paper's order (by their ``order`` key)."""
+def list_scenarios(include_missions: bool = True) -> list[str]:
+    """Names of the bundled scenarios, in the paper's order (by their ``order`` key).
+
+    ``include_missions=False`` leaves out the scenarios that fly a mission: those
+    run only through MAVLink (the in-process loop has no vehicle logic), so
+    whatever runs every scenario in process lists them without.
+    """
     entries = []
     for p in SCENARIO_DIR.glob("*.toml"):
         raw = read_table(p)
+        if not include_missions and "mission" in raw:
+            continue
         entries.append((raw.get("order", 99), p.stem))
     return [name for _, name in sorted(entries)]
+
+
+def resolve_mission(value: Any, scenario_path: str | Path) -> Path:
+    """The file a scenario's ``mission`` key names: a path relative to the scenario file (or absolute),
+    else a bundled mission of ``prunefc/missions/``; :class:`ScenarioError` when it is neither."""
+    where = str(scenario_path)
+    if not isinstance(value, str) or not value.strip():
+        raise ScenarioError(f"{where}: 'mission' must be a file name or path, got {value!r}")
+    given = Path(value)
+    if given.suffix.lower() not in MISSION_SUFFIXES:
+        raise ScenarioError(f"{where}: 'mission' = {value!r}: a mission file ends in "
+                            f"{', '.join(MISSION_SUFFIXES)}")
+    candidates = [given] if given.is_absolute() else [Path(scenario_path).parent / given, MISSION_DIR / given]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    known = ", ".join(sorted(p.name for p in MISSION_DIR.iterdir() if p.suffix in MISSION_SUFFIXES))
+    raise ScenarioError(f"{where}: 'mission' = {value!r}: no such file (looked in "
+                        f"{', '.join(str(c.parent) for c in candidates)}; bundled missions: {known})")
 
 
 def read_table(path: str | Path, what: str = "scenario file") -> dict[str, Any]:
@@ -322,9 +374,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     events = tuple(sorted((_event(e, f"{where}: events[{i}]", duration)
                            for i, e in enumerate(_tables(raw, "events", where))), key=lambda e: e.t))
     metrics = dict(raw.get("metrics", {}))
-    unknown = [k for k in metrics.get("report", []) if k not in METRICS]
+    mission = None
+    if "mission" in raw:
+        mission = str(resolve_mission(raw["mission"], path))
+        if events:
+            # in MISSION the firmware refuses setpoints and flies the items' deforms itself
+            raise ScenarioError(f"{where}: a mission scenario has no [[events]] (the mission's items are its "
+                                f"commands)")
+        if world.initial_hover:
+            raise ScenarioError(f"{where}: a mission scenario starts on the ground ([initial] hover = false): "
+                                f"the firmware arms on the ground and the mission takes off")
+    known = METRICS + MISSION_METRICS if mission else METRICS
+    unknown = [k for k in metrics.get("report", []) if k not in known]
     if unknown:
-        raise ScenarioError(f"{where}: [metrics] report names unknown metrics {unknown} (known: {METRICS})")
+        raise ScenarioError(f"{where}: [metrics] report names unknown metrics {unknown} (known: {known})")
     controller = raw.get("controller", "adrc")
     if controller not in ("adrc", "pid", "lqr"):
         raise ScenarioError(f"{where}: 'controller' must be adrc, pid or lqr, got {controller!r}")
@@ -336,5 +399,5 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         contacts=world.contacts, wind_steady_ned=world.wind_steady_ned, wind_w20=world.wind_w20,
         seed=world.seed if world.seed is not None else 0,
         quick_duration_s=_num(raw, "quick_duration_s", where, duration, 0.001, duration),
-        metrics=metrics, sensors=world.sensors,
+        metrics=metrics, sensors=world.sensors, mission=mission,
     )

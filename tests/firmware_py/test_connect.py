@@ -103,6 +103,33 @@ def test_the_mission_lists_are_empty_not_silent(bench, mission_type):
     assert (c.count, c.mission_type, c.target_system, c.target_component) == (0, mission_type, 255, 190)
 
 
+#: what QGroundControl sends a vehicle while it connects (its InitialConnectStateMachine, StandardModes, camera
+#: manager; REQUEST_MESSAGE param2 is AVAILABLE_MODES' 1-based index) and the answer it must get at once
+QGC_CONNECT = [
+    (m.MAV_CMD_REQUEST_MESSAGE, (m.MAVLINK_MSG_ID_AUTOPILOT_VERSION,), m.MAV_RESULT_ACCEPTED, "AUTOPILOT_VERSION"),
+    (m.MAV_CMD_REQUEST_MESSAGE, (m.MAVLINK_MSG_ID_PROTOCOL_VERSION,), m.MAV_RESULT_ACCEPTED, "PROTOCOL_VERSION"),
+    (m.MAV_CMD_REQUEST_MESSAGE, (397,), m.MAV_RESULT_UNSUPPORTED, None),       # COMPONENT_METADATA
+    (m.MAV_CMD_REQUEST_MESSAGE, (395,), m.MAV_RESULT_UNSUPPORTED, None),       # COMPONENT_INFORMATION
+    (m.MAV_CMD_REQUEST_MESSAGE, (435, 1), m.MAV_RESULT_UNSUPPORTED, None),     # AVAILABLE_MODES, mode 1
+    (m.MAV_CMD_REQUEST_MESSAGE, (m.MAVLINK_MSG_ID_CAMERA_INFORMATION,), m.MAV_RESULT_UNSUPPORTED, None),
+    (m.MAV_CMD_REQUEST_CAMERA_INFORMATION, (1,), m.MAV_RESULT_UNSUPPORTED, None),
+    (m.MAV_CMD_REQUEST_MESSAGE, (m.MAVLINK_MSG_ID_HOME_POSITION,), m.MAV_RESULT_ACCEPTED, "HOME_POSITION"),
+]
+
+
+@pytest.mark.parametrize("cmd,args,result,reply", QGC_CONNECT)
+def test_what_qgroundcontrol_asks_on_connect_is_answered_at_once(bench, cmd, args, result, reply):
+    bench.state(n=3)                                         # a plant state: home is known
+    n = len(bench.sent)
+    ack, _ = bench.command(cmd, *args)
+    assert ack.result == result
+    if reply is not None:
+        assert [x for x in bench.sent[n:] if x.get_type() == reply]
+    else:
+        said = [x.text for x in bench.sent[n:] if x.get_type() == "STATUSTEXT"]
+        assert any("unsupported" in t for t in said), said    # and says why, once
+
+
 def test_protocol_version_says_mavlink2_and_decodes_as_upstream_defines_it(bench):
     assert m.MAVLink_protocol_version_message.crc_extra == 217 and m.MAVLINK_MSG_ID_PROTOCOL_VERSION == 300
     for cmd, args in ((m.MAV_CMD_REQUEST_PROTOCOL_VERSION, (1,)),

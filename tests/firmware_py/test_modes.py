@@ -382,3 +382,44 @@ def test_attitude_mode_is_entered_by_its_stream_and_then_requestable(bench):
     assert veh.mode == C.MODE_ATTITUDE
     assert _mode(bench, 1, 7, 0) == (ACC, [])
     assert _mode(bench, 1, 3, 0)[0] == ACC and veh.mode == C.MODE_POSITION
+
+
+def _qgc_generic_mode_name(base_mode: int, custom_mode: int) -> str:
+    """What QGroundControl's generic firmware plugin (the one it picks for MAV_AUTOPILOT_GENERIC) shows as the
+    flight mode, restated from its FirmwarePlugin::flightMode: "PreFlight" for base_mode 0; with
+    CUSTOM_MODE_ENABLED the name an AVAILABLE_MODES list gave it (none here: the firmware sends none), else
+    "Custom:0x" and custom_mode in lowercase hex; otherwise the base_mode flag names."""
+    if base_mode == 0:
+        return "PreFlight"
+    if base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return f"Custom:0x{custom_mode:x}"
+    names = ((m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, "Manual"), (m.MAV_MODE_FLAG_STABILIZE_ENABLED, "Stabilize"),
+             (m.MAV_MODE_FLAG_GUIDED_ENABLED, "Guided"), (m.MAV_MODE_FLAG_AUTO_ENABLED, "Auto"),
+             (m.MAV_MODE_FLAG_TEST_ENABLED, "Test"))
+    return " ".join(n for bit, n in names if base_mode & bit)
+
+
+#: the table of docs/ground-stations.md "QGroundControl": mode -> (GCS link, API link) as QGroundControl shows it
+QGC_NAMES = {C.MODE_IDLE: ("Custom:0x10", "Custom:0x30000"), C.MODE_TAKEOFF: ("Custom:0x4", "Custom:0x2040000"),
+             C.MODE_POSITION: ("Custom:0x10", "Custom:0x30000"), C.MODE_OFFBOARD: ("Custom:0x4", "Custom:0x60000"),
+             C.MODE_ATTITUDE: ("Custom:0x0", "Custom:0x70000"), C.MODE_LAND: ("Custom:0x9", "Custom:0x6040000"),
+             C.MODE_RTL: ("Custom:0x6", "Custom:0x5040000"), C.MODE_MISSION: ("Custom:0x3", "Custom:0x4040000")}
+
+
+def test_what_qgroundcontrol_shows_as_the_mode_on_each_link(bench):
+    """The documented QGroundControl names are what its generic plugin makes of our HEARTBEATs: for every mode
+    from the links' encodings, and for a real heartbeat on each link (OFFBOARD, in the air)."""
+    assert set(QGC_NAMES) == set(C.MODE_NAMES)
+    bench.airborne()
+    req = m.MAVLink_command_long_message(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0, m.MAVLINK_MSG_ID_HEARTBEAT,
+                                         0, 0, 0, 0, 0, 0)
+    idle_base = [x for x in bench.send(req) if x.get_type() == "HEARTBEAT"][0].base_mode
+    assert idle_base != 0 and idle_base & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED     # never "PreFlight"
+    for mode, (on_gcs, on_api) in QGC_NAMES.items():
+        assert _qgc_generic_mode_name(idle_base, C.custom_mode_of(mode, C.TABLE_COPTER)) == on_gcs, C.MODE_NAMES[mode]
+        assert _qgc_generic_mode_name(idle_base, C.custom_mode_of(mode, C.TABLE_PX4)) == on_api, C.MODE_NAMES[mode]
+    assert _mode(bench, 1, 6, 0)[0] == ACC                       # PX4 OFFBOARD, on the API link
+    api = [x for x in bench.send(req) if x.get_type() == "HEARTBEAT"][0]
+    gcs = [x for x in _on_gcs_link(bench, req) if x.get_type() == "HEARTBEAT"][0]
+    assert _qgc_generic_mode_name(gcs.base_mode, gcs.custom_mode) == QGC_NAMES[C.MODE_OFFBOARD][0]
+    assert _qgc_generic_mode_name(api.base_mode, api.custom_mode) == QGC_NAMES[C.MODE_OFFBOARD][1]

@@ -238,7 +238,7 @@ def test_runs_are_deterministic():
 @pytest.mark.parametrize("controller", ["pid", "lqr"])
 def test_baselines_run_every_scenario_full_length(controller):
     from prunefc.scenario import list_scenarios
-    for name in list_scenarios():
+    for name in list_scenarios(include_missions=False):       # a mission runs only through MAVLink
         r = runner.run_scenario(name, controller=controller)
         assert r.ticks == round(load_scenario(name).duration_s / 0.001)
         assert math.isfinite(r.metrics["att_dev_max_deg"]), name
@@ -334,8 +334,9 @@ def test_mavlink_lockstep_run_is_bit_identical_to_the_in_process_loop(name, tmp_
 
 
 #: every bundled scenario but pruning-force (the bit-identity test above checks its metrics in the default
-#: set), under -m slow: about 15 s each through MAVLink
-TWIN_METRICS = [pytest.param(n, marks=pytest.mark.slow) for n in list_scenarios() if n != "pruning-force"]
+#: set) and the mission (it has no in-process twin), under -m slow: about 15 s each through MAVLink
+TWIN_METRICS = [pytest.param(n, marks=pytest.mark.slow) for n in list_scenarios(include_missions=False)
+                if n != "pruning-force"]
 
 
 @needs_mavlink

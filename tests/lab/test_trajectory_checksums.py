@@ -59,12 +59,13 @@ def _record(key: str, digest: str) -> None:
 
 
 def test_every_scenario_file_has_recorded_checksums():
-    names = set(list_scenarios())
+    # a mission scenario has no in-process trajectory (its vehicle logic is in the firmware process)
+    names = set(list_scenarios(include_missions=False))
     assert names and {k.split("/")[0] for k in RECORDED} == names
 
 
 @pytest.mark.parametrize("controller,kernels", CONFIGS)
-@pytest.mark.parametrize("scenario", sorted(list_scenarios()))
+@pytest.mark.parametrize("scenario", sorted(list_scenarios(include_missions=False)))
 def test_in_process_trajectory_is_bit_identical_to_the_recorded_one(scenario, controller, kernels):
     key = f"{scenario}/{controller}/{kernels}"
     digest = trajectory_digest(run_scenario(scenario, controller=controller, kernels=kernels, quick=True).trajectory)

@@ -13,7 +13,9 @@ REQUIRED = ["attitude-step", "position-step", "deform-single-extend", "deform-si
 
 
 def test_every_experiment_of_the_paper_has_a_scenario_in_the_papers_order():
-    assert list_scenarios() == REQUIRED
+    assert list_scenarios(include_missions=False) == REQUIRED
+    # then the pruning task as a mission, which runs only through MAVLink
+    assert list_scenarios() == REQUIRED + ["pruning-mission"]
 
 
 @pytest.mark.parametrize("name", REQUIRED)
@@ -65,3 +67,48 @@ def test_bad_scenario_files_are_named_errors(tmp_path, body, message):
     with pytest.raises(ScenarioError, match=message) as info:
         load_scenario(path)
     assert str(path) in str(info.value)
+
+
+# ------------------------------------------------------------------ missions
+def test_the_mission_scenario_flies_the_shipped_pruning_mission():
+    from prunefc.scenario import MISSION_DIR, MISSION_METRICS
+    s = load_scenario("pruning-mission")
+    assert s.is_mission and s.mission == str((MISSION_DIR / "pruning.waypoints").resolve())
+    assert s.events == () and not s.initial_hover and s.quick_duration_s == s.duration_s
+    assert set(s.metrics["report"]) <= set(MISSION_METRICS)
+    assert not load_scenario("position-step").is_mission
+
+
+MISSION_BODY = 'duration_s = 30.0\n'
+
+
+def test_a_mission_is_found_next_to_the_scenario_first_then_among_the_bundled(tmp_path):
+    (tmp_path / "mine.plan").write_text("{}")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "pruning.waypoints").write_text("QGC WPL 110\n")
+    for value, want in (("mine.plan", tmp_path / "mine.plan"),
+                        ("sub/pruning.waypoints", tmp_path / "sub" / "pruning.waypoints"),
+                        (str(tmp_path / "mine.plan"), tmp_path / "mine.plan")):
+        path = tmp_path / "s.toml"
+        path.write_text(f'mission = "{value}"\n' + MISSION_BODY)
+        assert load_scenario(path).mission == str(want.resolve())
+    # a bare name that is not beside the file is a bundled mission
+    path = tmp_path / "s.toml"
+    path.write_text('mission = "pruning.plan"\n' + MISSION_BODY)
+    assert load_scenario(path).mission.endswith("prunefc/missions/pruning.plan")
+
+
+@pytest.mark.parametrize("body,message", [
+    ('mission = "nope.waypoints"\n' + MISSION_BODY, "no such file"),
+    ('mission = "pruning.toml"\n' + MISSION_BODY, "a mission file ends in"),
+    ('mission = 3\n' + MISSION_BODY, "must be a file name"),
+    ('mission = "pruning.waypoints"\n' + MISSION_BODY + '[[events]]\nt = 0.0\ntype = "position"\n'
+     'position_ned = [0.0, 0.0, -1.0]\n', "no \\[\\[events\\]\\]"),
+    ('mission = "pruning.waypoints"\n' + MISSION_BODY + '[initial]\nhover = true\n', "starts on the ground"),
+    (MISSION_BODY + '[metrics]\nreport = ["mission_time_s"]\n', "unknown metrics"),
+])
+def test_bad_mission_scenarios_are_named_errors(tmp_path, body, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
