@@ -1,4 +1,5 @@
-"""The MAVLink 2 frame scanner of :mod:`prunefc.mavwire` in C: same frames, same counters, same leftovers.
+"""The MAVLink 2 frame scanner of :mod:`prunefc.mavwire` in C: same frames, same counters, same leftovers;
+and its one-frame framer (:func:`frame_v2`).
 
 :class:`prunefc.mavwire.PyScanner` is the definition; this is the per-tick
 path of both ends of the HIL link, where the Python scanner's byte slicing and
@@ -10,8 +11,9 @@ next byte), so both give the same output on any byte stream;
 junk and damaged frames cut at random points and compares everything.
 """
 from cpython.bytearray cimport PyByteArray_AS_STRING, PyByteArray_GET_SIZE
+from cpython.bytes cimport PyBytes_AS_STRING, PyBytes_FromStringAndSize
 from libc.stdint cimport uint8_t, uint16_t, uint32_t
-from libc.string cimport memchr
+from libc.string cimport memchr, memcpy
 
 
 cdef inline uint16_t _crc(const uint8_t *p, Py_ssize_t n, uint16_t crc) noexcept nogil:
@@ -132,3 +134,34 @@ cdef class CScanner:
             self.bad += 1
             buf.clear()
         return out
+
+
+def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, bytes payload):
+    """:func:`prunefc.mavwire.frame_v2_python` in C: header, payload without trailing zeros (one kept), CRC."""
+    cdef Py_ssize_t plen = len(payload)
+    cdef const uint8_t *pl = <const uint8_t *>PyBytes_AS_STRING(payload)
+    if len(crc_extra) != 1:
+        raise ValueError("crc_extra is one byte")
+    if plen > 255:
+        raise ValueError(f"payload of {plen} bytes: MAVLink 2 carries at most 255")
+    while plen > 1 and pl[plen - 1] == 0:
+        plen -= 1
+    out = PyBytes_FromStringAndSize(NULL, 12 + plen)
+    cdef uint8_t *o = <uint8_t *>PyBytes_AS_STRING(out)
+    o[0] = 0xFD
+    o[1] = <uint8_t>plen
+    o[2] = 0
+    o[3] = 0
+    o[4] = <uint8_t>(seq & 0xFF)
+    o[5] = <uint8_t>sysid
+    o[6] = <uint8_t>compid
+    o[7] = msgid & 0xFF
+    o[8] = (msgid >> 8) & 0xFF
+    o[9] = (msgid >> 16) & 0xFF
+    if plen:
+        memcpy(o + 10, pl, plen)
+    cdef uint8_t extra = (<const uint8_t *>PyBytes_AS_STRING(crc_extra))[0]
+    cdef uint16_t crc = _crc(&extra, 1, _crc(o + 1, 9 + plen, 0xFFFF))
+    o[10 + plen] = crc & 0xFF
+    o[11 + plen] = crc >> 8
+    return out

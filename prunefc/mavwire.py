@@ -91,8 +91,10 @@ class Framer:
         return out
 
 
-def frame_v2(seq: int, sysid: int, compid: int, msgid: int, crc_extra: bytes, payload: bytes) -> bytes:
-    """One unsigned MAVLink 2 frame: header, ``payload`` without its trailing zeros (one kept), CRC."""
+def frame_v2_python(seq: int, sysid: int, compid: int, msgid: int, crc_extra: bytes, payload: bytes) -> bytes:
+    """One unsigned MAVLink 2 frame: header, ``payload`` without its trailing zeros (one kept), CRC.
+
+    The definition; :func:`frame_v2` is the C one when built (the same bytes, tested)."""
     payload = payload.rstrip(b"\0") or payload[:1]
     body = _HDR_NO_MAGIC.pack(len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
     return b"\xfd" + body + _CRC.pack(_crc(crc_extra, _crc(body)))
@@ -260,7 +262,10 @@ class PyScanner:
 
 
 try:
-    # the same scanner in C (prunefc/_mavscan.pyx): what both ends of the HIL link use per tick
+    # the same scanner and framer in C (prunefc/_mavscan.pyx): what both ends of the HIL link and the
+    # telemetry use per frame
     from ._mavscan import CScanner as Scanner
-except ImportError:  # pragma: no cover - not built: the Python definition
+    from ._mavscan import frame_v2
+except ImportError:  # pragma: no cover - not built: the Python definitions
     Scanner = PyScanner  # type: ignore[misc]
+    frame_v2 = frame_v2_python

@@ -67,3 +67,16 @@ def test_gcs_link_sequence_advances_per_frame():
     finally:
         link.close()
         rx.close()
+
+
+def test_c_framer_is_the_python_definition():
+    from prunefc import mavwire
+    rng = np.random.default_rng(12)
+    for _ in range(2000):
+        n = int(rng.integers(0, 256))
+        payload = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        if n and rng.random() < 0.4:
+            payload = payload[:int(rng.integers(0, n))] + bytes(int(rng.integers(1, 30)))   # trailing zeros
+        args = (int(rng.integers(256)), int(rng.integers(256)), int(rng.integers(256)), int(rng.integers(1 << 24)),
+                bytes((int(rng.integers(256)),)), payload[:255])
+        assert mavwire.frame_v2(*args) == mavwire.frame_v2_python(*args)
