@@ -65,7 +65,28 @@ def run(quick: bool = False, only: list[str] | None = None) -> dict[str, Any]:
         result.update(module.bench(quick=quick))
     if skipped:
         result["skipped"] = skipped
+    result.update(ratios(result))
     return result
+
+
+def ratios(r: dict[str, Any]) -> dict[str, float]:
+    """The host-speed ratios of docs/performance.md, from figures of one run (those it has the inputs of).
+
+    - ``inprocess_c_fraction``: the share of an in-process tick spent in the C parts (one plant step, one
+      estimator tick, one control tick, as measured alone): ``inprocess_ticks_per_s * (1 / plant_steps_per_s
+      + kernels_tick_us / 1e6)``; the rest is the Python around them (the sensor models among it);
+    - ``fw_control_vs_kernels``: the firmware's control task (median) over the kernels it calls;
+    - ``lockstep_vs_pingpong``: lockstep ticks per second over the bare pymavlink ping-pong's round trips.
+    """
+    out: dict[str, float] = {}
+    if {"inprocess_ticks_per_s", "plant_steps_per_s", "kernels_tick_us"} <= r.keys():
+        out["inprocess_c_fraction"] = r["inprocess_ticks_per_s"] * (1.0 / r["plant_steps_per_s"]
+                                                                    + r["kernels_tick_us"] * 1e-6)
+    if {"fw_control_task_p50_us", "kernels_tick_us"} <= r.keys():
+        out["fw_control_vs_kernels"] = r["fw_control_task_p50_us"] / r["kernels_tick_us"]
+    if {"lockstep_ticks_per_s", "pingpong_per_s"} <= r.keys():
+        out["lockstep_vs_pingpong"] = r["lockstep_ticks_per_s"] / r["pingpong_per_s"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

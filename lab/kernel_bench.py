@@ -1,4 +1,6 @@
-"""Host speed of the control tick: Cython/C (float32 and fixed point) against the float64 reference.
+"""Host speed of the control tick: Cython/C (float32 and fixed point) against the float64 reference;
+the onboard estimator's tick on a hover's sensor stream (``estimator_tick_us``) and the two together
+(``kernels_tick_us``: the C work of one firmware control task on its sensors).
 
 ``bench(quick) -> dict`` is collected by ``prunefc bench``.  Each figure is a
 median over repeated batches measured in this run; the speed-up is their ratio.
@@ -25,6 +27,52 @@ def _hover_args():
     z3 = np.zeros(3, np.float32)
     return (np.array([0.01, -0.02, -2.0], np.float32), z3, np.array([1.0, 0.0, 0.0, 0.0], np.float32), z3,
             np.full(4, 0.2, np.float32), np.array([0.1, 0.0, 0.0, 0.0], np.float32))
+
+
+def _sensor_trace(ticks: int) -> tuple[list, list]:
+    """``ticks`` ticks of a hover's sensor readings as the firmware's drivers deliver them to the estimator:
+    (packed float32 input vectors, updated bits), one per tick, from the sensor models of the sim."""
+    from firmware_py.estimator import OnboardEstimator
+    from firmware_py.sensing import SensorInput
+    from prunefc.airframe import load_airframe
+    from prunefc.dialect import mavlink
+    from sim_bridge.encoders import SensorEncoder
+    from sim_bridge.hil import make_plant, make_sensors
+
+    af = load_airframe("paper")
+    plant = make_plant("paper", "c", 0)
+    plant.reset(position_ned=(0.0, 0.0, -2.0), on_ground=False)
+    suite = make_sensors(af, None, 0, None)
+    suite.reset(plant)
+    fields = SensorEncoder(mavlink()).wire_fields
+    sens = SensorInput()
+    sample = OnboardEstimator().sens
+    sens.bind(sample)
+    rows, bits = [], []
+    for _ in range(ticks):
+        for msgid, f in fields(suite.sample(plant)):
+            sens.feed(msgid, f)
+        rows.append(np.array(sample._buf[:-1], dtype=np.float32))
+        bits.append(sens.updated)
+        sens.consumed()
+        plant.step([af.hover_speed] * 4, [af.arm_length_nominal] * 4, [0.0] * 4)
+    return rows, bits
+
+
+def _estimator_tick_us(ticks: int, repeats: int, wall: WallClock = SYSTEM) -> float:
+    """Mean time of one estimator tick through Cython over a hover's sensor stream (IMU every tick, the
+    magnetometer, barometer and GNSS updates at their rates), median of ``repeats`` passes."""
+    from firmware_py.estimator import OnboardEstimator
+
+    rows, bits = _sensor_trace(ticks)
+    samples = []
+    for _ in range(repeats):
+        step = OnboardEstimator().kernel.step_packed
+        t0 = wall.perf_counter()
+        for k in range(ticks):
+            step(1000 * k, rows[k], bits[k])
+        samples.append((wall.perf_counter() - t0) / ticks * 1e6)
+    return float(np.median(samples))
 
 
 def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
@@ -56,6 +104,9 @@ def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | in
     rb, rr = (50, 7) if quick else (300, 9)
     result["reference_tick_us"] = _median_us(lambda: ref.tick(*a64, sp, 0, True), rb, rr, wall)
     result["control_tick_speedup"] = result["reference_tick_us"] / result["control_tick_us"]
+    result["estimator_tick_us"] = _estimator_tick_us(1000 if quick else 3000, 5 if quick else 9, wall)
+    # what the firmware's control task calls per tick on its sensors: the estimator, then the controller
+    result["kernels_tick_us"] = result["estimator_tick_us"] + result["control_tick_us"]
     return result
 
 

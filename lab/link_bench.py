@@ -288,7 +288,6 @@ def bench(quick: bool = False) -> dict[str, float]:
     out.update(lockstep_run(3.0 if quick else 10.0))
     out["pingpong_per_s"] = pingpong_rate(2.0 if quick else 5.0)
     out["pingpong_hil_set_per_s"] = hil_set_pingpong_rate(2.0 if quick else 5.0)
-    out["lockstep_vs_pingpong"] = out["lockstep_ticks_per_s"] / out["pingpong_per_s"]
     out.update(realtime_jitter(5.0 if quick else 60.0))
     return out
 
