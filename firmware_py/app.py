@@ -62,7 +62,7 @@ from .notices import RepeatLimiter
 from .paramstore import ParamStore
 from .scheduler import Scheduler
 from .sensing import SensorInput
-from .status import FirmwareStatus, measured_views, new_measured
+from .status import MEASURED_LAYOUT, FirmwareStatus, measured_views, new_measured
 from .telemetry import Telemetry
 
 _m = mavlink()
@@ -114,6 +114,10 @@ class FirmwareConfig:
     signing_ts_file: str | None = None
 
 
+# the estimator's output struct starts with pos, vel, quat, omega; the measured vector must too
+assert [MEASURED_LAYOUT[k] for k in ("pos", "vel", "quat", "omega")] == [(0, 3), (3, 6), (6, 10), (10, 13)]
+
+
 class MeasuredState:
     """The latest plant state as received: one float32 vector (reused), its parts as views."""
 
@@ -123,6 +127,7 @@ class MeasuredState:
         views = measured_views(self.vector)
         self.pos, self.vel, self.quat = views["pos"], views["vel"], views["quat"]
         self.omega, self.arms, self.folds = views["omega"], views["arms"], views["folds"]
+        self.navigation = self.vector[0:13]      # pos, vel, quat, omega: the estimator output's order
         self.t_quat = -1
         self.t_state = -1
         self.sensors = SensorInput()
@@ -465,11 +470,9 @@ class Firmware:
         if self._on_sensors:
             sens = s.sensors
             est = self.core.estimate(t, sens)
-            # what the firmware believes is what it reports (telemetry reads the measured vector)
-            s.pos[:] = est.pos
-            s.vel[:] = est.vel
-            s.quat[:] = est.quat
-            s.omega[:] = est.omega
+            # what the firmware believes is what it reports (telemetry reads the measured vector); the
+            # vector's pos, vel, quat, omega are laid out as the estimator's output: one copy
+            s.navigation[:] = est.navigation
             s.arms[:] = sens.enc_lengths
             s.folds[:] = sens.enc_folds
             self._check_estimator(est)

@@ -124,6 +124,8 @@ class OnboardEstimator:
         self._est = (kernel_class or k.Estimator)(param_vector(values))
         e = self._est
         self.pos, self.vel, self.quat, self.omega = e.pos, e.vel, e.quat, e.omega
+        #: pos, vel, quat, omega as one view (the C output struct starts with them), for a one-copy read
+        self.navigation = e.output_buffer[0:13]
         self.gyro_bias, self.accel_bias = e.gyro_bias, e.accel_bias
         self.var_pos, self.var_vel, self.var_att = e.var_pos, e.var_vel, e.var_att
         self.test_ratios = e.test_ratios
