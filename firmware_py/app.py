@@ -677,13 +677,37 @@ class Firmware:
     def _poll_hil(self, _now: int) -> None:
         self.hil.poll(self._hil_rx)
 
+    _poller = None
+    _polled: dict = {}
+    _polled_hil = None
+
     def _wait_readable(self, timeout: float) -> list:
-        """The link sockets with input, waiting at most ``timeout`` s ([] if the wait itself failed)."""
+        """The link sockets with input, waiting at most ``timeout`` s ([] if the wait itself failed).
+
+        A ``poll`` object keeps the sockets registered between passes (rebuilt when the plant's
+        connection changes): half the cost of a ``select`` that rebuilds its sets every tick.
+        """
+        if not hasattr(select, "poll"):    # pragma: no cover - not Linux
+            try:
+                return select.select(self._fds(), [], [], timeout)[0]
+            except (OSError, ValueError):
+                return []
+        hil = self.hil.sock if self.hil.connected else None
+        if self._poller is None or hil is not self._polled_hil:
+            poller = select.poll()
+            socks = self._fds()
+            for sock in socks:
+                poller.register(sock, select.POLLIN)
+            self._poller, self._polled, self._polled_hil = poller, {sk.fileno(): sk for sk in socks}, hil
         try:
-            readable, _, _ = select.select(self._fds(), [], [], timeout)
+            events = self._poller.poll(timeout * 1000.0)
         except (OSError, ValueError):
+            self._poller = None
             return []
-        return readable
+        polled = self._polled
+        if any(ev & select.POLLNVAL for _, ev in events):
+            self._poller = None              # a socket closed under us: register afresh next pass
+        return [polled[fd] for fd, ev in events if fd in polled and not ev & select.POLLNVAL]
 
     def _handle_input(self, readable: list) -> None:
         """Serve the readable links, act on the plant's messages, then send a queued parameter burst."""
