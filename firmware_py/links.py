@@ -354,6 +354,8 @@ class HilLink:
         self.last_rx_wall = 0.0
         self._bad_seen = 0
         self._conn_bytes = 0          # bytes received on the current connection
+        self._rx = bytearray(65536)
+        self._rx_view = memoryview(self._rx)
         self._connected_at = 0.0
         self.mute_reports = 0         # connections on which the plant sent nothing for MUTE_PLANT_S
         self._mute_reported = False
@@ -460,21 +462,22 @@ class HilLink:
             return 0
         total = 0
         sc = self.scanner
+        rx, view = self._rx, self._rx_view      # one receive buffer: no 64 KiB bytes object per tick
         while True:
             try:
-                data = self.sock.recv(65536)
+                n = self.sock.recv_into(rx)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 self._drop()
                 break
-            if not data:
+            if not n:
                 self._drop()
                 break
-            total += len(data)
-            self._conn_bytes += len(data)
-            self._feed(data, out)
-            if len(data) < 65536:
+            total += n
+            self._conn_bytes += n
+            self._feed(view[:n], out)
+            if n < len(rx):
                 break
         if sc.bad != self._bad_seen:
             self.counters.rx_dropped += sc.bad - self._bad_seen
