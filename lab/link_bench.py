@@ -216,6 +216,7 @@ def lockstep_run(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
             v.add_listener(lambda msg: timing.__setitem__(msg.task_name, msg)
                            if msg.get_type() == "PRUNEFC_TIMING" else None)
             v.wait_heartbeat()
+            v.wait_until(lambda: v.position() is not None, 60.0, "the plant's first state")  # arming needs it
             v.arm()
             v.takeoff(1.0)
             t_a, w_a = _plant_time_usec(sim), wall.perf_counter()
@@ -254,6 +255,7 @@ def realtime_jitter(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float
             v.add_listener(lambda msg: timing.append(msg) if msg.get_type() == "PRUNEFC_TIMING"
                            and msg.task_id == 0 else None)
             v.wait_heartbeat()
+            v.wait_until(lambda: v.position() is not None, 60.0, "the plant's first state")
             v.arm()
             v.takeoff(1.0, timeout=60)
             t0 = wall.monotonic()
