@@ -537,10 +537,18 @@ class Firmware:
     _home_reported = 0
 
     def _telemetry_task(self, now_us: int) -> None:
-        """Publish the whole status, then send the telemetry streams that are due (if any is)."""
+        """Publish the whole status, then send the telemetry streams that are due (if any is), one datagram
+        per link and target where they fit (GcsLink.hold)."""
         if self.telemetry.due(now_us):
             self._publish(now_us)
-            self.telemetry.run(now_us)
+            links = self.gcs_links
+            for lk in links:
+                lk.hold()
+            try:
+                self.telemetry.run(now_us)
+            finally:
+                for lk in links:
+                    lk.release()
 
     def _flush_hil_tx(self, now_us: int) -> None:
         """Send the actuator frames of the tick that just ran (accounted as the ``hil_tx`` event task)."""

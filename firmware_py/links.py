@@ -149,6 +149,11 @@ def _parse_hostport(text: str, default_port: int) -> tuple[str, int]:
     return host, int(port)
 
 
+#: the largest datagram :meth:`GcsLink.release` builds: under a 1,500-byte Ethernet MTU with IP and UDP
+#: headers, so a batch of frames is never fragmented on the way to a ground station on another machine
+MAX_DATAGRAM = 1400
+
+
 class GcsLink:
     """One PX4-style UDP link: bound to a local port, sends to a default remote and to whoever talks to it.
 
@@ -232,15 +237,49 @@ class GcsLink:
         return out
 
     def send_bytes(self, frame: bytes) -> None:
-        """Send one packed frame to every target; errors are counted, never raised."""
-        for addr in self.targets():
-            try:
-                self.sock.sendto(frame, addr)
-                self.counters.tx_frames += 1
-            except OSError:
-                self.counters.tx_errors += 1
+        """Send one packed frame to every target (or keep it for :meth:`release`); errors are counted, never raised."""
         if self.tlog is not None:
             self.tlog.write(frame)
+        held = self._held
+        if held is not None:
+            held.append(frame)
+            return
+        self._send_datagram(frame, 1)
+
+    def _send_datagram(self, data: bytes, frames: int) -> None:
+        for addr in self.targets():
+            try:
+                self.sock.sendto(data, addr)
+                self.counters.tx_frames += frames
+            except OSError:
+                self.counters.tx_errors += frames
+
+    _held: list | None = None
+
+    def hold(self) -> None:
+        """Keep the frames sent from now on until :meth:`release`, which sends them as few datagrams.
+
+        A telemetry pass sends a dozen small frames; one ``sendto`` per frame per target was
+        half its cost. Every client we know parses a datagram as a byte stream (pymavlink,
+        MAVSDK, QGroundControl), so several whole frames in one datagram read as sent one by one.
+        """
+        if self._held is None:
+            self._held = []
+
+    def release(self) -> None:
+        """Send what :meth:`hold` kept, whole frames in datagrams of at most :data:`MAX_DATAGRAM` bytes."""
+        held, self._held = self._held, None
+        if not held:
+            return
+        batch: list[bytes] = []
+        size = 0
+        for frame in held:
+            if batch and size + len(frame) > MAX_DATAGRAM:
+                self._send_datagram(b"".join(batch), len(batch))
+                batch, size = [], 0
+            batch.append(frame)
+            size += len(frame)
+        self._send_datagram(b"".join(batch), len(batch))
 
     def send(self, msg: Any) -> None:
         """Pack ``msg`` with this link's sequence number (and signature) and send it; the sequence advances."""

@@ -63,3 +63,37 @@ def test_random_bytes_never_decode_as_frames():
     for _ in range(2000):
         assert sc.feed(rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes()) == []
     assert sc.bad > 0 and len(sc._buf) <= 1 << 16
+
+
+def test_held_frames_go_out_whole_in_order_in_datagrams_under_the_mtu():
+    import socket
+
+    from firmware_py.links import MAX_DATAGRAM, GcsLink
+    from prunefc.dialect import mavlink
+    m = mavlink()
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(10)
+    link = GcsLink("gcs", 0, rx.getsockname(), sysid=1)
+    try:
+        link.hold()
+        for k in range(120):           # ~40 bytes each: several datagrams' worth
+            link.send(m.MAVLink_statustext_message(6, f"frame {k}".encode(), k, 0))
+        link.release()
+        parser = m.MAVLink(None)
+        got, sizes = [], []
+        while len(got) < 120:
+            data = rx.recv(65535)
+            sizes.append(len(data))
+            msgs = parser.parse_buffer(data) or []
+            assert parser.buf_len() == 0   # only whole frames in a datagram
+            got += msgs
+        assert [g.id for g in got] == list(range(120))
+        assert [g.get_seq() for g in got] == [k % 256 for k in range(120)]
+        assert 1 < len(sizes) < 120 and max(sizes) <= MAX_DATAGRAM
+        assert link.counters.tx_frames == 120
+        link.send(m.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3))   # not held: its own datagram
+        assert parser.parse_buffer(rx.recv(65535))[0].get_type() == "HEARTBEAT"
+    finally:
+        link.close()
+        rx.close()

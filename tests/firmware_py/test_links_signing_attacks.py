@@ -92,10 +92,15 @@ class _Receiver:
                 data = self.sock.recv(65535)
             except BlockingIOError:
                 return
-            link_id = data[-13]
-            tlow, thigh = struct.unpack("<IH", data[-12:-6])
-            if link_id == 1:        # the API link's stream (the GCS link sends the same frames as link 0)
-                self.timestamps.append(tlow + (thigh << 32))
+            i = 0
+            while i < len(data):    # a datagram may carry several whole frames (a telemetry pass)
+                end = i + 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+                frame = data[i:end]
+                link_id = frame[-13]
+                tlow, thigh = struct.unpack("<IH", frame[-12:-6])
+                if link_id == 1:    # the API link's stream (the GCS link sends the same frames as link 0)
+                    self.timestamps.append(tlow + (thigh << 32))
+                i = end
             self.parser.parse_buffer(data)
 
     def close(self) -> None:
