@@ -36,14 +36,15 @@ def encode_rotor_controls(rotor_speed_cmd, speed_max: float) -> np.ndarray:
     return controls
 
 
-def rotor_controls(rotor_speed_cmd, speed_max: float) -> list[float]:
+def rotor_controls_python(rotor_speed_cmd, speed_max: float) -> list[float]:
     """:func:`encode_rotor_controls` in plain floats: the per-tick path of the firmware and the loop.
 
     The same 16 values bit for bit (tests/prunefc/test_hilcodec.py compares them on
     edge cases): each command divided in float64, clipped with ``max`` then ``min``
     as numpy's clip does (NaN passes, -0.0 stays -0.0), rounded to float32 by
     ``struct`` (a C ``(float)`` cast, as numpy's).  Four numpy calls on a 4-vector
-    cost several times the control law they encode.
+    cost several times the control law they encode.  :func:`rotor_controls` is the C
+    version when built (prunefc/_hilcodec.pyx), the same values.
     """
     a, b, c, d = rotor_speed_cmd.tolist() if isinstance(rotor_speed_cmd, np.ndarray) else rotor_speed_cmd
     return [*_F4.unpack(_F4.pack(min(max(a / speed_max, 0.0), 1.0), min(max(b / speed_max, 0.0), 1.0),
@@ -51,7 +52,7 @@ def rotor_controls(rotor_speed_cmd, speed_max: float) -> list[float]:
             *_IDLE12]
 
 
-def rotor_commands(controls, speed_max: float) -> list[float]:
+def rotor_commands_python(controls, speed_max: float) -> list[float]:
     """:func:`decode_rotor_controls` on the four float32-exact rotor controls, in plain floats.
 
     Same values, bit for bit: non-finite -> 0, else clipped to [0, 1] (``max`` then
@@ -80,3 +81,11 @@ def arm_commands(lengths, folds):
     if type(lengths) is np.ndarray and type(folds) is np.ndarray and lengths.dtype == F32 and folds.dtype == F32:
         return lengths.tolist(), folds.tolist()
     return (np.asarray(lengths, dtype=F32).astype(np.float64), np.asarray(folds, dtype=F32).astype(np.float64))
+
+
+try:
+    # the per-tick pair in C (the same values; the Python above is their definition)
+    from ._hilcodec import rotor_commands, rotor_controls
+except ImportError:  # pragma: no cover - not built
+    rotor_controls = rotor_controls_python
+    rotor_commands = rotor_commands_python

@@ -1,0 +1,39 @@
+"""The per-tick rotor codec of :mod:`prunefc.hilcodec` in C: the same values, bit for bit.
+
+``rotor_controls`` / ``rotor_commands`` there are the definitions (plain Python floats);
+these do the same operations in the same order in double precision (division, then
+numpy's clip as ``max`` then ``min``: NaN passes, -0.0 stays -0.0; the float32 rounding
+a C ``(float)`` cast, as ``struct`` and numpy do). ``tests/prunefc/test_hilcodec.py``
+compares both with the numpy reference functions on edge cases.
+"""
+from libc.math cimport isfinite
+
+cdef list _IDLE12 = [0.0] * 12
+
+
+cdef inline double _clip01(double x) noexcept nogil:
+    # Python's max(x, 0.0) keeps x unless 0.0 > x; min(y, 1.0) keeps y unless 1.0 < y
+    if 0.0 > x:
+        x = 0.0
+    if 1.0 < x:
+        x = 1.0
+    return x
+
+
+def rotor_controls(rotor_speed_cmd, double speed_max):
+    """The 16 ``HIL_ACTUATOR_CONTROLS.controls`` (float32-exact floats) for four rotor speed commands (rad/s)."""
+    cdef double a, b, c, d
+    a, b, c, d = rotor_speed_cmd
+    return [<double><float>_clip01(a / speed_max), <double><float>_clip01(b / speed_max),
+            <double><float>_clip01(c / speed_max), <double><float>_clip01(d / speed_max)] + _IDLE12
+
+
+def rotor_commands(controls, double speed_max):
+    """Rotor speed commands (rad/s) from the first four float32-exact controls: non-finite -> 0, clipped."""
+    cdef double c
+    cdef int i
+    out = [0.0, 0.0, 0.0, 0.0]
+    for i in range(4):
+        c = controls[i]
+        out[i] = _clip01(c) * speed_max if isfinite(c) else 0.0
+    return out
