@@ -194,6 +194,8 @@ class Firmware:
         self.telemetry.mcu = getattr(self.core, "kernel_backend", None)
         self.handler = GcsHandler(self, wall)
         self.telemetry.mission_current = self.handler.mission_current_message
+        # CURRENT_MODE is streamed by telemetry; the mode the user asked for is known to the command handler
+        self.telemetry.intended_mode = self.handler.intended_mode
         #: identical warnings at most once per interval per link (and on stderr), repeats counted
         self.repeats = RepeatLimiter(wall)
         self._tlog_writer = None

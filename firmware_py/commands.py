@@ -5,7 +5,9 @@ answers on that link: ``COMMAND_LONG``/``COMMAND_INT`` -> ``COMMAND_ACK`` with a
 ``MAV_RESULT`` (and a ``STATUSTEXT`` naming the reason of any refusal), the
 parameter protocol (every ``PARAM_SET`` answered by ``PARAM_VALUE``, the old
 value when refused), mode changes (``MAV_CMD_DO_SET_MODE``, the ``SET_MODE``
-message, in the link's custom-mode convention: :mod:`firmware_py.modes`),
+message, in the link's custom-mode convention: :mod:`firmware_py.modes`; the MAVLink standard modes:
+``AVAILABLE_MODES`` on request in the link's convention, ``MAV_CMD_DO_SET_STANDARD_MODE``, and the user's
+intended mode that ``CURRENT_MODE`` reports),
 offboard setpoints in the local, body and global frames, ``TIMESYNC``, and what ground stations
 probe on connect: ``PING``, MAVLink-FTP (a NAK at once, :mod:`firmware_py.ftp`),
 the version messages; the mission protocol (upload, download, clear, set current:
@@ -19,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Any, Protocol
 
-from prunefc.conventions import TABLE_PX4
+from prunefc.conventions import TABLE_PX4, available_modes
 from prunefc.dialect import mavlink
 from prunefc.geodesy import geodetic, ned_from_geodetic
 from prunefc.wallclock import WallClock
@@ -29,6 +31,7 @@ from . import mission as MS
 from . import modes as M
 from . import vehicle as V
 from .paramstore import ParamStore
+from .telemetry import available_modes_messages
 
 _m = mavlink()
 
@@ -48,6 +51,11 @@ CMD_RTL = _m.MAV_CMD_NAV_RETURN_TO_LAUNCH
 CMD_REPOSITION = _m.MAV_CMD_DO_REPOSITION
 CMD_LAND_START = _m.MAV_CMD_DO_LAND_START
 CMD_MISSION_START = _m.MAV_CMD_MISSION_START
+CMD_SET_STANDARD_MODE = _m.MAV_CMD_DO_SET_STANDARD_MODE
+#: commands by which the user asks for a mode: CURRENT_MODE's intended mode (arming and disarming, which ask
+#: for the hold, are handled apart)
+_MODE_COMMANDS = frozenset((CMD_TAKEOFF, CMD_LAND, CMD_LAND_START, CMD_RTL, CMD_SET_MODE,
+                            CMD_SET_STANDARD_MODE, CMD_REPOSITION, CMD_MISSION_START))
 #: the SET_MODE message is acknowledged as ArduPilot does: a COMMAND_ACK whose command is its message id
 MSG_SET_MODE = _m.MAVLINK_MSG_ID_SET_MODE
 #: DO_REPOSITION param2 bit: switch to the guided mode (OFFBOARD here) to fly there
@@ -59,14 +67,16 @@ MSG_PROTOCOL_VERSION = _m.MAVLINK_MSG_ID_PROTOCOL_VERSION
 #: so they move on at once); not in pymavlink's bundled common.xml, hence the numbers
 MSG_COMPONENT_INFORMATION = 395
 MSG_COMPONENT_METADATA = 397
-#: what QGroundControl asks every vehicle for on connect and this firmware does not implement: the
-#: standard-modes list (AVAILABLE_MODES, not in pymavlink's common.xml either) and a camera's description.
-#: UNSUPPORTED says "not here" (QGroundControl moves on: no mode list, no camera); DENIED would say the
+#: what QGroundControl asks every vehicle for on connect and this firmware does not implement: a camera's
+#: description.  UNSUPPORTED says "not here" (QGroundControl moves on: no camera); DENIED would say the
 #: request itself was malformed
-MSG_AVAILABLE_MODES = 435
 MSG_CAMERA_INFORMATION = _m.MAVLINK_MSG_ID_CAMERA_INFORMATION
 _NOT_IMPLEMENTED = {MSG_COMPONENT_INFORMATION: "no component metadata", MSG_COMPONENT_METADATA: "no component metadata",
-                    MSG_AVAILABLE_MODES: "no standard modes list", MSG_CAMERA_INFORMATION: "no camera"}
+                    MSG_CAMERA_INFORMATION: "no camera"}
+#: the standard-modes list: REQUEST_MESSAGE param2 is the 1-based mode index, 0 for all (QGroundControl asks for
+#: index 1 on connect, then each next one until mode_index reaches number_modes)
+MSG_AVAILABLE_MODES = _m.MAVLINK_MSG_ID_AVAILABLE_MODES
+MSG_CURRENT_MODE = _m.MAVLINK_MSG_ID_CURRENT_MODE
 
 #: COMMAND_INT frames of DO_SET_HOME: altitude above mean sea level, or relative to the current home
 _FRAMES_AMSL = (_m.MAV_FRAME_GLOBAL, _m.MAV_FRAME_GLOBAL_INT)
@@ -172,6 +182,9 @@ class GcsHandler:
         self._last_notice: dict[str, float] = {}
         self._upload_link: Any = None
         self._upload_peer: tuple[int, int] = (0, 0)
+        #: (the mode the user last commanded, the vehicle's failsafe count then): CURRENT_MODE's intention
+        self._intent: tuple[int, int] | None = None
+        self._intent_asked = False
         self._handlers = {
             "COMMAND_LONG": self._command_long,
             "COMMAND_INT": self._command_int,
@@ -206,11 +219,32 @@ class GcsHandler:
         return ts in (0, self.fw.sysid) and tc in (0, self.fw.compid)
 
     def handle(self, link, msg) -> None:
-        """Act on one message from ``link``; unknown types are ignored (they are valid MAVLink)."""
+        """Act on one message from ``link``; unknown types are ignored (they are valid MAVLink).
+
+        A mode the message changed (or a mode request it carried) is what the user intends; every GCS hears
+        the new CURRENT_MODE at once."""
         fn = self._handlers.get(msg.get_type())
         if fn is None or not self._for_us(msg):
             return
+        veh = self.fw.vehicle
+        before = veh.mode
         fn(link, msg)
+        if veh.mode != before or self._intent_asked:
+            self._intent_asked = False
+            intended = self.intended_mode()
+            self._intent = (veh.mode, veh.failsafes)
+            if veh.mode != before or intended != veh.mode:
+                self.fw.broadcast_message(MSG_CURRENT_MODE)
+
+    def intended_mode(self) -> int:
+        """The mode the user last commanded (CURRENT_MODE.intended_custom_mode), in the firmware's numbers.
+
+        The vehicle's own mode unless a failsafe has acted since that command: a takeoff that ends in a hold
+        or a landing that ends disarmed is what was asked for, a failsafe hold or landing is not."""
+        veh = self.fw.vehicle
+        if self._intent is None or veh.failsafes == self._intent[1]:
+            return veh.mode
+        return self._intent[0]
 
     # --- replies -----------------------------------------------------------------------------------
     def _ack(self, link, msg, result: int, reason: str = "") -> None:
@@ -249,6 +283,7 @@ class GcsHandler:
                 out = veh.disarm(force=(p[1] == V.FORCE_DISARM_MAGIC))
             else:
                 out = V.Outcome(V.DENIED, f"arm/disarm: param1 must be 1 or 0, got {p[0]:g}")
+            self._intent_asked = out.ok          # armed or disarmed, the user asks for the hold (IDLE)
             self._ack(link, msg, out.result, out.reason if not out.ok or "forced" in out.reason else "")
             return
         if cmd == CMD_TAKEOFF:
@@ -261,6 +296,9 @@ class GcsHandler:
         elif cmd == CMD_SET_MODE:
             mode, why = M.decode_do_set_mode(getattr(link, "mode_table", TABLE_PX4), p[0], p[1], p[2])
             out = V.Outcome(V.DENIED, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
+        elif cmd == CMD_SET_STANDARD_MODE:
+            mode, result, why = M.decode_standard_mode(p[0])
+            out = V.Outcome(result, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
         elif cmd == CMD_REPOSITION:
             out = self._reposition(p, frame)
         elif cmd == CMD_MISSION_START:
@@ -271,7 +309,7 @@ class GcsHandler:
             # kernels NaN: unchanged, as -1 (MAVSDK sends NaN for every parameter it does not set)
             out = self.fw.set_controller(p[0], -1.0 if math.isnan(p[1]) else p[1])
         elif cmd == CMD_REQUEST_MESSAGE:
-            out = self._request_message(link, p[0])
+            out = self._request_message(link, p[0], p[1])
         elif cmd == CMD_REQUEST_CAPS:
             # param1 is "1: request autopilot version"; NaN (unset) asks the same
             out = self._request_message(link, float(_m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)) \
@@ -295,11 +333,15 @@ class GcsHandler:
                 out = V.Outcome(V.ACCEPTED if ok else V.DENIED, "" if ok else f"set interval refused: {reason}")
         else:
             out = V.Outcome(V.UNSUPPORTED, f"command {cmd} unsupported")
+        if out.ok and cmd in _MODE_COMMANDS:
+            self._intent_asked = True
         self._ack(link, msg, out.result, out.reason if not out.ok else "")
 
-    def _request_message(self, link, msg_id: float) -> V.Outcome:
+    def _request_message(self, link, msg_id: float, param2: float = 0.0) -> V.Outcome:
         if not math.isfinite(msg_id) or msg_id != round(msg_id) or msg_id < 0:
             return V.Outcome(V.DENIED, f"request message: bad id {msg_id:g}")
+        if int(msg_id) == MSG_AVAILABLE_MODES:
+            return self._available_modes(link, param2)
         if int(msg_id) in _NOT_IMPLEMENTED:
             return V.Outcome(V.UNSUPPORTED, f"request message: {int(msg_id)} unsupported "
                                             f"({_NOT_IMPLEMENTED[int(msg_id)]})")
@@ -311,6 +353,25 @@ class GcsHandler:
             return V.Outcome(V.TEMPORARILY_REJECTED, f"request message: {int(msg_id)} not known yet")
         for m in msgs:
             link.send(self.fw.for_link(link, m))
+        return V.Outcome(V.ACCEPTED)
+
+    def _available_modes(self, link, index: float) -> V.Outcome:
+        """REQUEST_MESSAGE(AVAILABLE_MODES, index): mode ``index`` (1-based) or all (0) as ``link`` numbers them.
+
+        Each link lists its modes in its own custom-mode convention, the one its HEARTBEAT speaks
+        (prunefc.conventions.available_modes).  NaN is "not given" (MAVSDK's unused parameters): all."""
+        table = getattr(link, "mode_table", TABLE_PX4)
+        n = len(available_modes(table))
+        if math.isnan(index):
+            index = 0.0
+        if math.isinf(index) or index != round(index) or index < 0:
+            return V.Outcome(V.DENIED, f"request AVAILABLE_MODES: mode index {index:g} is no index "
+                                       f"(1..{n}, or 0 for all)")
+        if index > n:
+            return V.Outcome(V.DENIED, f"request AVAILABLE_MODES: no mode {int(index)} (this link has "
+                                       f"{n}: 1..{n}, or 0 for all)")
+        for m in available_modes_messages(table, int(index)):
+            link.send(m)
         return V.Outcome(V.ACCEPTED)
 
     def _global_to_local(self, lat: float | None, lon: float | None, alt: float | None,
@@ -485,6 +546,8 @@ class GcsHandler:
         out = V.Outcome(V.DENIED, why) if mode is None else veh.set_mode(mode, self.fw.now_us())
         if not out.ok:
             self.fw.statustext(out.reason, SEV_WARNING, link)
+        else:
+            self._intent_asked = True
         link.send(_m.MAVLink_command_ack_message(MSG_SET_MODE, out.result, 0, 0, msg.get_srcSystem(),
                                                  msg.get_srcComponent()))
 

@@ -5,7 +5,8 @@ current mode and a few facts about the vehicle (:class:`Facts`) and returns a
 ``MAV_RESULT`` with the reason of a refusal; :func:`setpoint_mode` says what a
 setpoint stream does in the current mode; :func:`decode_do_set_mode` and
 :func:`decode_set_mode` turn what clients send (``MAV_CMD_DO_SET_MODE``, the
-``SET_MODE`` message) into one of the firmware's modes.  Carrying a change out
+``SET_MODE`` message) into one of the firmware's modes, :func:`decode_standard_mode`
+``MAV_CMD_DO_SET_STANDARD_MODE``'s MAVLink standard mode.  Carrying a change out
 (hold here, land, return) is :class:`firmware_py.vehicle.Vehicle`'s job.
 
 The modes (numbers in :mod:`prunefc.conventions`, tables in docs/ground-stations.md):
@@ -44,6 +45,9 @@ from prunefc.conventions import (
     PX4_MAIN_ALTCTL,
     PX4_MAIN_AUTO,
     PX4_SUB_LOITER,
+    STANDARD_NAMES,
+    STANDARD_TO_MODE,
+    STD_NON_STANDARD,
     TABLE_PX4,
 )
 
@@ -51,6 +55,7 @@ from prunefc.conventions import (
 ACCEPTED = 0
 TEMPORARILY_REJECTED = 1
 DENIED = 2
+FAILED = 4
 
 #: MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE / SET_MODE carry a custom mode only with this bit
 CUSTOM_MODE_ENABLED = 1
@@ -140,7 +145,8 @@ def decode_do_set_mode(table: str, base_mode: float, custom: float, sub: float) 
 
     PX4 clients (MAVSDK) send main mode in param2 and sub mode in param3; ArduPilot-style clients
     (MAVProxy on a non-PX4 vehicle) the ArduCopter number in param2.  Both use small numbers in
-    param2, so the link's convention decides (docs/ground-stations.md)."""
+    param2, so the link's convention decides (docs/ground-stations.md).  On a PX4 link a param2 of 2^16 or
+    more (with param3 0) is the whole custom_mode, as AVAILABLE_MODES lists it."""
     vals = (base_mode, custom, sub)
     if not all(v == v and abs(v) != float("inf") for v in vals):
         return None, "set mode: parameters must be finite"
@@ -150,6 +156,11 @@ def decode_do_set_mode(table: str, base_mode: float, custom: float, sub: float) 
     if not base & CUSTOM_MODE_ENABLED:
         return None, f"set mode: base mode {base} without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED names no mode here"
     if table == TABLE_PX4:
+        if main >= 1 << 16 and subm == 0 and main < 1 << 32:
+            # the whole 32-bit custom_mode in param2: what a client that knows only the numbers of HEARTBEAT and
+            # AVAILABLE_MODES sends (the standard-modes service sets a listed custom mode so).  PX4 main modes
+            # are below 256, so this is no main mode; and the value is exact in a float32 (16 significant bits)
+            return decode_set_mode(base, main)
         return _px4_mode(main, subm)
     return _copter_mode(main) if subm == 0 else (None, f"set mode: ArduCopter mode {main} has no sub mode {subm}")
 
@@ -162,6 +173,25 @@ def decode_set_mode(base_mode: int, custom_mode: int) -> tuple[int | None, str]:
     if custom_mode >= 1 << 16:
         return _px4_mode((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
     return _copter_mode(custom_mode)
+
+
+def decode_standard_mode(standard_mode: float) -> tuple[int | None, int, str]:
+    """``MAV_CMD_DO_SET_STANDARD_MODE`` param1 -> (mode, ACCEPTED, '') or (None, MAV_RESULT, why).
+
+    A standard mode this firmware has not (ORBIT, CRUISE, ALTITUDE_HOLD, or one added to the standard later)
+    gets FAILED, as the command's definition asks; a value that is no standard mode at all (NaN, infinite,
+    negative, not an integer, NON_STANDARD, beyond a uint8) is an invalid parameter: DENIED."""
+    v = standard_mode
+    if not (v == v and abs(v) != float("inf")) or v != int(v) or not 0 <= v <= 255:
+        return None, DENIED, f"set standard mode: {v:g} is no MAV_STANDARD_MODE"
+    std = int(v)
+    if std == STD_NON_STANDARD:
+        return None, DENIED, "set standard mode: NON_STANDARD names no mode (use DO_SET_MODE for custom modes)"
+    mode = STANDARD_TO_MODE.get(std)
+    if mode is None:
+        return None, FAILED, (f"set standard mode: {STANDARD_NAMES.get(std, str(std))} unsupported "
+                              f"(POSITION_HOLD, TAKEOFF, LAND, SAFE_RECOVERY, MISSION)")
+    return mode, ACCEPTED, ""
 
 
 def _px4_mode(main: int, sub: int) -> tuple[int | None, str]:
@@ -184,5 +214,6 @@ def _copter_mode(number: int) -> tuple[int | None, str]:
     return None, f"set mode: ArduCopter mode {number} unsupported (GUIDED, POSHOLD, LOITER, LAND, RTL ...)"
 
 
-__all__ = ["ACCEPTED", "AUTONOMOUS", "DENIED", "Decision", "Facts", "MODE_IDLE", "REQUESTABLE",
-           "TEMPORARILY_REJECTED", "decode_do_set_mode", "decode_set_mode", "name", "setpoint_mode", "transition"]
+__all__ = ["ACCEPTED", "AUTONOMOUS", "DENIED", "FAILED", "Decision", "Facts", "MODE_IDLE", "REQUESTABLE",
+           "TEMPORARILY_REJECTED", "decode_do_set_mode", "decode_set_mode", "decode_standard_mode", "name",
+           "setpoint_mode", "transition"]

@@ -12,7 +12,9 @@ leaves).
 The builders read only the firmware's published status
 (:class:`firmware_py.status.FirmwareStatus`), plus the scheduler's own timing
 report for the load and ``PRUNEFC_TIMING`` (windowed statistics, computed only
-when such a message is built); this module sends, and decides nothing.
+when such a message is built), and what the GCS handler knows (the mission in force for
+``MISSION_CURRENT``, the user's intended mode for ``CURRENT_MODE``); this module sends,
+and decides nothing.
 """
 from __future__ import annotations
 
@@ -32,7 +34,11 @@ from prunefc.conventions import (
     MODE_MISSION,
     MODE_NAMES,
     MODE_RTL,
+    MODE_STANDARD,
     MODE_TAKEOFF,
+    TABLE_COPTER,
+    TABLE_PX4,
+    available_modes,
     custom_mode_of,
 )
 from prunefc.dialect import mavlink
@@ -64,6 +70,8 @@ DEFAULT_INTERVALS_US: dict[str, int] = {
     "HOME_POSITION": 2_000_000,    # also sent at once on every change of home, and on request
     "GPS_GLOBAL_ORIGIN": 0,        # never changes: on request (0 = off until SET_MESSAGE_INTERVAL)
     "MISSION_CURRENT": 1_000_000,  # also sent at once on every change of mission or current item
+    "CURRENT_MODE": 1_000_000,     # also sent at once on every mode change (the standard asks for both)
+    "AVAILABLE_MODES_MONITOR": 3_000_000,   # the standard's nominal 0.3 Hz
 }
 
 #: sensors bits of SYS_STATUS we report (MAV_SYS_STATUS_SENSOR)
@@ -120,6 +128,9 @@ class Telemetry:
         self.mcu = None
         #: builds MISSION_CURRENT of the mission in force (the GCS handler builds it from the vehicle's store)
         self.mission_current: Callable[[], Any] | None = None
+        #: the mode the user last commanded, as CURRENT_MODE.intended_custom_mode reports it (the GCS handler
+        #: knows: commands arrive there); None: the mode the vehicle is in
+        self.intended_mode: Callable[[], int] | None = None
         self._mcu_timing_window, self._mcu_load_window = _TickWindow(), _TickWindow()
         self._mcu_misses = 0
         self._sysid = int(sysid)
@@ -140,6 +151,9 @@ class Telemetry:
         self._deform = _m.MAVLink_prunefc_deform_status_message(0, [0.0] * 4, [0.0] * 4, [0.0] * 4, [0.0] * 4, 0.0, 0)
         self._eso = _m.MAVLink_prunefc_eso_state_message(0, [0.0] * 6, [0.0] * 6, [0.0] * 6, [0.0] * 6)
         self._timing_next = 0
+        #: the mode the last CURRENT_MODE reported: another one in the status sends CURRENT_MODE at once
+        self._mode_reported = status.mode
+        self._current_mode_stream = self.streams[_MSG_CURRENT_MODE]
 
     # --- stream control ----------------------------------------------------------------------
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> tuple[bool, str]:
@@ -164,12 +178,18 @@ class Telemetry:
         # HEARTBEAT has its own task
         return st.interval_us > 0 and st.next_us <= now_us and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT
 
+    def _mode_changed(self) -> bool:
+        # a mode the last CURRENT_MODE did not report: due at once (unless the client stopped the stream)
+        return self.status.mode != self._mode_reported and self._current_mode_stream.interval_us > 0
+
     def due(self, now_us: int) -> bool:
         """True if :meth:`run` at ``now_us`` would send at least one stream."""
-        return any(self._is_due(st, now_us) for st in self.streams.values())
+        return self._mode_changed() or any(self._is_due(st, now_us) for st in self.streams.values())
 
     def run(self, now_us: int) -> None:
-        """The telemetry task: send every stream that is due."""
+        """The telemetry task: send every stream that is due (CURRENT_MODE also when the mode changed)."""
+        if self._mode_changed():
+            self._current_mode_stream.next_us = now_us     # its period counts from this one
         for st in self.streams.values():
             if not self._is_due(st, now_us):
                 continue
@@ -203,8 +223,14 @@ class Telemetry:
 
         The heartbeat is built with the firmware's own mode number in ``custom_mode``; each link sends a copy
         carrying that mode as its clients read it (prunefc.conventions.custom_mode_of).  Other messages
-        are the same on every link."""
-        if msg.get_type() != "HEARTBEAT" or msg.autopilot != MAV_AUTOPILOT or msg.custom_mode not in MODE_NAMES:
+        are the same on every link, but for CURRENT_MODE, whose custom modes are translated so too."""
+        kind = msg.get_type()
+        if kind == "CURRENT_MODE" and getattr(msg, "_fw_modes", False):
+            # built with the firmware's own mode numbers, as the heartbeat is (the copy carries no mark: a
+            # second translation cannot happen)
+            return _m.MAVLink_current_mode_message(msg.standard_mode, custom_mode_of(msg.custom_mode, table),
+                                                   custom_mode_of(msg.intended_custom_mode, table))
+        if kind != "HEARTBEAT" or msg.autopilot != MAV_AUTOPILOT or msg.custom_mode not in MODE_NAMES:
             return msg
         base = msg.base_mode
         if msg.custom_mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL, MODE_MISSION):
@@ -409,6 +435,20 @@ class Telemetry:
     def _build_mission_current(self, now_us: int) -> list:
         return [] if self.mission_current is None else [self.mission_current()]
 
+    def _build_current_mode(self, now_us: int) -> list:
+        # the firmware's mode numbers: each link's copy carries them in its convention (for_table)
+        mode = self.status.mode
+        intended = mode if self.intended_mode is None else self.intended_mode()
+        if intended not in MODE_NAMES:
+            intended = mode
+        msg = _m.MAVLink_current_mode_message(MODE_STANDARD.get(mode, 0), mode, intended)
+        msg._fw_modes = True
+        self._mode_reported = mode
+        return [msg]
+
+    def _build_available_modes_monitor(self, now_us: int) -> list:
+        return [_m.MAVLink_available_modes_monitor_message(MODES_SEQ)]
+
     def _build_prunefc_timing(self, now_us: int) -> list:
         out = []
         summaries = self._timing.summaries()
@@ -465,6 +505,25 @@ class Telemetry:
     def protocol_version():
         """PROTOCOL_VERSION: MAVLink 2 (the definitions' and library's hashes are not known here: zeros)."""
         return _m.MAVLink_protocol_version_message(MAVLINK_VERSION, MAVLINK_VERSION, MAVLINK_VERSION, [0] * 8, [0] * 8)
+
+
+_MSG_CURRENT_MODE = _m.MAVLINK_MSG_ID_CURRENT_MODE
+
+#: AVAILABLE_MODES_MONITOR.seq: the lists never change while the firmware runs, so neither does it; a byte of a
+#: digest of both links' lists rather than a constant, so that a firmware with other modes (almost always) says
+#: so to a ground station that kept the old list
+MODES_SEQ = hashlib.sha256(repr((available_modes(TABLE_COPTER), available_modes(TABLE_PX4))).encode()).digest()[0]
+
+
+def available_modes_messages(table: str, index: int = 0) -> list:
+    """AVAILABLE_MODES of a link of custom-mode convention ``table``: mode ``index`` (1-based), or all for 0.
+
+    An index beyond the list gives no message (the caller refuses the request)."""
+    modes = available_modes(table)
+    picked = range(1, len(modes) + 1) if index == 0 else [index] if 1 <= index <= len(modes) else []
+    return [_m.MAVLink_available_modes_message(len(modes), i, modes[i - 1].standard_mode, modes[i - 1].custom_mode,
+                                               modes[i - 1].properties, modes[i - 1].name.encode())
+            for i in picked]
 
 
 #: PRUNEFC_TIMING's task name for the processor in the loop's ticks (docs/pil.md)

@@ -5,9 +5,13 @@
   the firmware reports (``PRUNEFC_DEFORM_STATUS`` saturation, the flight core's flags).
 - **Setpoint kinds** of the control core: what ``sp`` means (``PFC_MODE_*``).
 - **Flight modes**: the firmware's ``HEARTBEAT.custom_mode`` values, which the ground
-  station reads back (docs/mavlink.md).
+  station reads back (docs/mavlink.md), and the MAVLink standard modes they are
+  (``AVAILABLE_MODES``, ``CURRENT_MODE``, ``MAV_CMD_DO_SET_STANDARD_MODE``;
+  docs/ground-stations.md "Standard modes").
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 # --- kernel output flags (pfc.h PFC_FLAG_*) ------------------------------------------------------
 FLAG_SAT_YAW = 0x01        # yaw moment scaled down
@@ -91,3 +95,66 @@ def mode_of_custom_mode(custom_mode: int) -> int | None:
         if table[mode] == pair:
             return mode
     return None
+
+
+# --- MAVLink standard modes (common.xml MAV_STANDARD_MODE, MAV_MODE_PROPERTY) ---------------------
+# A ground station that knows no autopilot-specific table (QGroundControl's generic plugin) names a mode from the
+# vehicle's AVAILABLE_MODES list, keyed by custom_mode; the standard mode lets it use its own name for the modes
+# every flight stack has.  Numbers as in MAVLink's common.xml.
+STD_NON_STANDARD, STD_POSITION_HOLD, STD_ORBIT, STD_CRUISE, STD_ALTITUDE_HOLD = 0, 1, 2, 3, 4
+STD_SAFE_RECOVERY, STD_MISSION, STD_LAND, STD_TAKEOFF = 5, 6, 7, 8
+PROP_ADVANCED, PROP_NOT_USER_SELECTABLE, PROP_AUTO_MODE = 1, 2, 4
+
+#: the standard mode each firmware mode is.  POSITION_HOLD is a "manual" mode in the standard (sticks move the
+#: held point); ours holds without sticks, which is what it does with the sticks released, so it is that mode.
+#: IDLE holds where it armed (and reads as POSCTL / POSHOLD), so it is a position hold too.  RTL climbs, flies
+#: home and lands: the standard's SAFE_RECOVERY ("commonly referred to as RTL").  OFFBOARD and ATTITUDE fly a
+#: companion's setpoint streams, which no standard mode describes.
+MODE_STANDARD = {MODE_IDLE: STD_POSITION_HOLD, MODE_TAKEOFF: STD_TAKEOFF, MODE_POSITION: STD_POSITION_HOLD,
+                 MODE_ATTITUDE: STD_NON_STANDARD, MODE_LAND: STD_LAND, MODE_OFFBOARD: STD_NON_STANDARD,
+                 MODE_RTL: STD_SAFE_RECOVERY, MODE_MISSION: STD_MISSION}
+#: MAV_CMD_DO_SET_STANDARD_MODE param1 -> the firmware mode it enters (ORBIT, CRUISE, ALTITUDE_HOLD: none here)
+STANDARD_TO_MODE = {STD_POSITION_HOLD: MODE_POSITION, STD_TAKEOFF: MODE_TAKEOFF, STD_LAND: MODE_LAND,
+                    STD_SAFE_RECOVERY: MODE_RTL, STD_MISSION: MODE_MISSION}
+STANDARD_NAMES = {STD_NON_STANDARD: "NON_STANDARD", STD_POSITION_HOLD: "POSITION_HOLD", STD_ORBIT: "ORBIT",
+                  STD_CRUISE: "CRUISE", STD_ALTITUDE_HOLD: "ALTITUDE_HOLD", STD_SAFE_RECOVERY: "SAFE_RECOVERY",
+                  STD_MISSION: "MISSION", STD_LAND: "LAND", STD_TAKEOFF: "TAKEOFF"}
+
+#: the name a non-standard mode carries in AVAILABLE_MODES, per convention: what the other client on that link
+#: calls it (MAVProxy's ArduCopter names on the GCS link, PX4's as QGroundControl's PX4 plugin writes them on the
+#: API link).  Standard modes carry no name: the standard says to omit it, the ground station has its own.
+_NONSTANDARD_NAMES = {TABLE_COPTER: {MODE_OFFBOARD: "GUIDED", MODE_ATTITUDE: "STABILIZE"},
+                      TABLE_PX4: {MODE_OFFBOARD: "Offboard", MODE_ATTITUDE: "Stabilized"}}
+
+
+class AvailableMode(NamedTuple):
+    """One entry of a link's AVAILABLE_MODES list."""
+
+    mode: int             # the firmware's mode
+    standard_mode: int    # MAV_STANDARD_MODE
+    custom_mode: int      # in the link's convention, as its HEARTBEAT says it
+    properties: int       # MAV_MODE_PROPERTY bits
+    name: str             # empty for a standard mode
+
+
+def available_modes(table: str) -> tuple[AvailableMode, ...]:
+    """The modes a link of convention ``table`` lists in AVAILABLE_MODES, in index order (index 1 first).
+
+    One entry per custom_mode, as the standard asks ("each mode should only be emitted once") and as ground
+    stations key the list by it: a mode is listed where its custom_mode reads back as that mode
+    (:func:`mode_of_custom_mode`).  So IDLE has no entry (its custom_mode is POSITION's, and it cannot be
+    requested), and on the ArduCopter link TAKEOFF has none either (it reads GUIDED there, as MAVProxy shows it,
+    the number OFFBOARD has).  ATTITUDE is entered by its setpoint stream only, so it is not user-selectable; the modes in
+    which the firmware flies a plan of its own (the ones HEARTBEAT flags AUTO_ENABLED) are auto modes."""
+    out = []
+    for mode in (MODE_POSITION, MODE_TAKEOFF, MODE_OFFBOARD, MODE_ATTITUDE, MODE_LAND, MODE_RTL, MODE_MISSION):
+        custom = custom_mode_of(mode, table)
+        if mode_of_custom_mode(custom) != mode:
+            continue                  # the number reads back as another mode: that mode's entry names it
+        std = MODE_STANDARD[mode]
+        props = PROP_AUTO_MODE if mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL, MODE_MISSION) else 0
+        if mode == MODE_ATTITUDE:
+            props |= PROP_NOT_USER_SELECTABLE
+        name = "" if std != STD_NON_STANDARD else _NONSTANDARD_NAMES[table][mode]
+        out.append(AvailableMode(mode, std, custom, props, name))
+    return tuple(out)

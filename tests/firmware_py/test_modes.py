@@ -384,15 +384,16 @@ def test_attitude_mode_is_entered_by_its_stream_and_then_requestable(bench):
     assert _mode(bench, 1, 3, 0)[0] == ACC and veh.mode == C.MODE_POSITION
 
 
-def _qgc_generic_mode_name(base_mode: int, custom_mode: int) -> str:
+def _qgc_generic_mode_name(base_mode: int, custom_mode: int, listed: dict[int, str] | None = None) -> str:
     """What QGroundControl's generic firmware plugin (the one it picks for MAV_AUTOPILOT_GENERIC) shows as the
     flight mode, restated from its FirmwarePlugin::flightMode: "PreFlight" for base_mode 0; with
-    CUSTOM_MODE_ENABLED the name an AVAILABLE_MODES list gave it (none here: the firmware sends none), else
-    "Custom:0x" and custom_mode in lowercase hex; otherwise the base_mode flag names."""
+    CUSTOM_MODE_ENABLED the name the AVAILABLE_MODES list gave that custom_mode (``listed``: custom_mode -> name,
+    as StandardModes fills it; tests/firmware_py/test_standard_modes.py restates that naming), else "Custom:0x"
+    and custom_mode in lowercase hex; otherwise the base_mode flag names."""
     if base_mode == 0:
         return "PreFlight"
     if base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return f"Custom:0x{custom_mode:x}"
+        return (listed or {}).get(custom_mode, f"Custom:0x{custom_mode:x}")
     names = ((m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, "Manual"), (m.MAV_MODE_FLAG_STABILIZE_ENABLED, "Stabilize"),
              (m.MAV_MODE_FLAG_GUIDED_ENABLED, "Guided"), (m.MAV_MODE_FLAG_AUTO_ENABLED, "Auto"),
              (m.MAV_MODE_FLAG_TEST_ENABLED, "Test"))
@@ -400,26 +401,59 @@ def _qgc_generic_mode_name(base_mode: int, custom_mode: int) -> str:
 
 
 #: the table of docs/ground-stations.md "QGroundControl": mode -> (GCS link, API link) as QGroundControl shows it
-QGC_NAMES = {C.MODE_IDLE: ("Custom:0x10", "Custom:0x30000"), C.MODE_TAKEOFF: ("Custom:0x4", "Custom:0x2040000"),
-             C.MODE_POSITION: ("Custom:0x10", "Custom:0x30000"), C.MODE_OFFBOARD: ("Custom:0x4", "Custom:0x60000"),
-             C.MODE_ATTITUDE: ("Custom:0x0", "Custom:0x70000"), C.MODE_LAND: ("Custom:0x9", "Custom:0x6040000"),
-             C.MODE_RTL: ("Custom:0x6", "Custom:0x5040000"), C.MODE_MISSION: ("Custom:0x3", "Custom:0x4040000")}
+#: once it has the AVAILABLE_MODES list it asks for on connect
+QGC_NAMES = {C.MODE_IDLE: ("Position", "Position"), C.MODE_TAKEOFF: ("Guided", "Takeoff"),
+             C.MODE_POSITION: ("Position", "Position"), C.MODE_OFFBOARD: ("Guided", "Offboard"),
+             C.MODE_ATTITUDE: ("Stabilize", "Stabilized"), C.MODE_LAND: ("Land", "Land"),
+             C.MODE_RTL: ("Safe Recovery", "Safe Recovery"), C.MODE_MISSION: ("Mission", "Mission")}
+#: and before it has the list (or from a QGroundControl release that does not ask for it): custom_mode in hex
+QGC_NAMES_WITHOUT_LIST = {
+    C.MODE_IDLE: ("Custom:0x10", "Custom:0x30000"), C.MODE_TAKEOFF: ("Custom:0x4", "Custom:0x2040000"),
+    C.MODE_POSITION: ("Custom:0x10", "Custom:0x30000"), C.MODE_OFFBOARD: ("Custom:0x4", "Custom:0x60000"),
+    C.MODE_ATTITUDE: ("Custom:0x0", "Custom:0x70000"), C.MODE_LAND: ("Custom:0x9", "Custom:0x6040000"),
+    C.MODE_RTL: ("Custom:0x6", "Custom:0x5040000"), C.MODE_MISSION: ("Custom:0x3", "Custom:0x4040000")}
+
+
+#: QGroundControl's StandardModes naming, in short (tests/firmware_py/test_standard_modes.py has it whole): a
+#: standard mode gets QGroundControl's name, another its mode_name, ArduPilot's upper-case ones in display case
+_QGC_STANDARD = {m.MAV_STANDARD_MODE_POSITION_HOLD: "Position", m.MAV_STANDARD_MODE_SAFE_RECOVERY: "Safe Recovery",
+                 m.MAV_STANDARD_MODE_MISSION: "Mission", m.MAV_STANDARD_MODE_LAND: "Land",
+                 m.MAV_STANDARD_MODE_TAKEOFF: "Takeoff"}
+_QGC_DISPLAY = {"GUIDED": "Guided", "STABILIZE": "Stabilize"}
+
+
+def _qgc_list(out) -> dict[int, str]:
+    """custom_mode -> the name QGroundControl gives it, from the AVAILABLE_MODES among ``out``."""
+    names = {}
+    for a in out:
+        if a.get_type() == "AVAILABLE_MODES":
+            raw = a.mode_name.decode() if isinstance(a.mode_name, bytes) else a.mode_name
+            raw = raw.split("\x00", 1)[0]
+            names[a.custom_mode] = _QGC_STANDARD.get(a.standard_mode, _QGC_DISPLAY.get(raw, raw))
+    return names
 
 
 def test_what_qgroundcontrol_shows_as_the_mode_on_each_link(bench):
-    """The documented QGroundControl names are what its generic plugin makes of our HEARTBEATs: for every mode
-    from the links' encodings, and for a real heartbeat on each link (OFFBOARD, in the air)."""
-    assert set(QGC_NAMES) == set(C.MODE_NAMES)
+    """The documented QGroundControl names are what its generic plugin makes of our HEARTBEATs with the
+    AVAILABLE_MODES list of that link: for every mode from the links' encodings, and for a real heartbeat on
+    each link (OFFBOARD, in the air)."""
+    assert set(QGC_NAMES) == set(C.MODE_NAMES) == set(QGC_NAMES_WITHOUT_LIST)
     bench.airborne()
     req = m.MAVLink_command_long_message(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0, m.MAVLINK_MSG_ID_HEARTBEAT,
                                          0, 0, 0, 0, 0, 0)
+    modes_req = m.MAVLink_command_long_message(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0,
+                                               m.MAVLINK_MSG_ID_AVAILABLE_MODES, 0, 0, 0, 0, 0, 0)
+    on_api, on_gcs = _qgc_list(bench.send(modes_req)), _qgc_list(_on_gcs_link(bench, modes_req))
     idle_base = [x for x in bench.send(req) if x.get_type() == "HEARTBEAT"][0].base_mode
     assert idle_base != 0 and idle_base & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED     # never "PreFlight"
-    for mode, (on_gcs, on_api) in QGC_NAMES.items():
-        assert _qgc_generic_mode_name(idle_base, C.custom_mode_of(mode, C.TABLE_COPTER)) == on_gcs, C.MODE_NAMES[mode]
-        assert _qgc_generic_mode_name(idle_base, C.custom_mode_of(mode, C.TABLE_PX4)) == on_api, C.MODE_NAMES[mode]
+    for mode in QGC_NAMES:
+        gcs_custom, api_custom = C.custom_mode_of(mode, C.TABLE_COPTER), C.custom_mode_of(mode, C.TABLE_PX4)
+        assert _qgc_generic_mode_name(idle_base, gcs_custom, on_gcs) == QGC_NAMES[mode][0], C.MODE_NAMES[mode]
+        assert _qgc_generic_mode_name(idle_base, api_custom, on_api) == QGC_NAMES[mode][1], C.MODE_NAMES[mode]
+        assert _qgc_generic_mode_name(idle_base, gcs_custom) == QGC_NAMES_WITHOUT_LIST[mode][0]
+        assert _qgc_generic_mode_name(idle_base, api_custom) == QGC_NAMES_WITHOUT_LIST[mode][1]
     assert _mode(bench, 1, 6, 0)[0] == ACC                       # PX4 OFFBOARD, on the API link
     api = [x for x in bench.send(req) if x.get_type() == "HEARTBEAT"][0]
     gcs = [x for x in _on_gcs_link(bench, req) if x.get_type() == "HEARTBEAT"][0]
-    assert _qgc_generic_mode_name(gcs.base_mode, gcs.custom_mode) == QGC_NAMES[C.MODE_OFFBOARD][0]
-    assert _qgc_generic_mode_name(api.base_mode, api.custom_mode) == QGC_NAMES[C.MODE_OFFBOARD][1]
+    assert _qgc_generic_mode_name(gcs.base_mode, gcs.custom_mode, on_gcs) == QGC_NAMES[C.MODE_OFFBOARD][0]
+    assert _qgc_generic_mode_name(api.base_mode, api.custom_mode, on_api) == QGC_NAMES[C.MODE_OFFBOARD][1]

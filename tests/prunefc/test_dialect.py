@@ -104,3 +104,43 @@ def test_the_generated_module_gets_its_bytecode_even_when_python_writes_none(tmp
     assert mod.VALUE == 42
     # the real dialect has one too
     assert __import__("os").path.exists(importlib.util.cache_from_source(str(dialect.module_path())))
+
+
+#: the standard-modes messages as upstream defines them (mavlink/mavlink message_definitions/v1.0/common.xml):
+#: id -> (name, payload length, CRC extra), the numbers of upstream's generated C headers
+#: (MAVLINK_MSG_ID_<NAME>_LEN / _CRC), and the fields in definition order
+UPSTREAM_STANDARD_MODES = {
+    435: ("AVAILABLE_MODES", 46, 134,
+          ["number_modes", "mode_index", "standard_mode", "custom_mode", "properties", "mode_name"]),
+    436: ("CURRENT_MODE", 9, 193, ["standard_mode", "custom_mode", "intended_custom_mode"]),
+    437: ("AVAILABLE_MODES_MONITOR", 1, 30, ["seq"]),
+}
+
+
+def test_standard_modes_messages_are_upstreams_so_real_clients_decode_them(mav):
+    """CRC extras computed from the XML this dialect adds (parsed afresh, not the cached module) equal upstream's."""
+    from pymavlink.generator import mavparse
+
+    xml = mavparse.MAVXML(str(dialect.XML_DIR / "upstream.xml"), mavparse.PROTOCOL_2_0)
+    parsed = {msg.id: msg for msg in xml.message}
+    for mid, (name, length, crc, fields) in UPSTREAM_STANDARD_MODES.items():
+        msg = parsed[mid]
+        assert (msg.name, msg.wire_length, msg.crc_extra, msg.fieldnames) == (name, length, crc, fields)
+        cls = mav.mavlink_map[mid]
+        assert (cls.msgname, cls.crc_extra, cls.unpacker.size, cls.fieldnames) == (name, crc, length, fields)
+    # the enums and the command they use, with upstream's values (MAV_STANDARD_MODE and command 262 come with
+    # the bundled common.xml, MAV_MODE_PROPERTY with upstream.xml)
+    std = {e.name: v for v, e in mav.enums["MAV_STANDARD_MODE"].items() if not e.name.endswith("ENUM_END")}
+    assert std == {"MAV_STANDARD_MODE_NON_STANDARD": 0, "MAV_STANDARD_MODE_POSITION_HOLD": 1,
+                   "MAV_STANDARD_MODE_ORBIT": 2, "MAV_STANDARD_MODE_CRUISE": 3, "MAV_STANDARD_MODE_ALTITUDE_HOLD": 4,
+                   "MAV_STANDARD_MODE_SAFE_RECOVERY": 5, "MAV_STANDARD_MODE_MISSION": 6, "MAV_STANDARD_MODE_LAND": 7,
+                   "MAV_STANDARD_MODE_TAKEOFF": 8}
+    prop = {e.name: v for v, e in mav.enums["MAV_MODE_PROPERTY"].items() if not e.name.endswith("ENUM_END")}
+    assert prop == {"MAV_MODE_PROPERTY_ADVANCED": 1, "MAV_MODE_PROPERTY_NOT_USER_SELECTABLE": 2,
+                    "MAV_MODE_PROPERTY_AUTO_MODE": 4}
+    assert mav.MAV_CMD_DO_SET_STANDARD_MODE == 262
+    # and the numbers the firmware uses for them (prunefc.conventions) are these
+    from prunefc import conventions as C
+    assert {C.STANDARD_NAMES[v]: v for v in C.STANDARD_NAMES} == {k[len("MAV_STANDARD_MODE_"):]: v
+                                                                  for k, v in std.items()}
+    assert (C.PROP_ADVANCED, C.PROP_NOT_USER_SELECTABLE, C.PROP_AUTO_MODE) == (1, 2, 4)
