@@ -28,6 +28,7 @@ the tick function (``pfc_est_step``, ``pfc_tick``/``pfc_tick_q``) count, as in
 """
 from __future__ import annotations
 
+from array import array
 import ctypes
 import functools
 import os
@@ -314,8 +315,9 @@ class Processor:
         except (ToolchainMissing, EmulatorMissing) as exc:
             # FlightCore's callers read ImportError as "that build is not available here"
             raise ImportError(f"kernels {self.name}: {exc}") from exc
-        self._ticks: list[int] = []
-        self._est_ticks: list[int] = []
+        # int64 arrays, not lists: an hour at 1 kHz is 3.6 M ticks (58 MB here, ~260 MB as Python ints)
+        self._ticks = array("q")
+        self._est_ticks = array("q")
         self._pending_est = 0
         self._controller: weakref.ref | None = None
         self._q_conv = _host_q_conversions() if self.arithmetic == "fixed" else None
@@ -351,12 +353,12 @@ class Processor:
     @property
     def cycles(self) -> np.ndarray:
         """Cycles of every firmware tick so far (estimator + controller), in order."""
-        return np.asarray(self._ticks, dtype=np.int64)
+        return np.frombuffer(self._ticks, dtype=np.int64).copy()
 
     @property
     def estimator_cycles(self) -> np.ndarray:
         """The estimator's share of each tick in :attr:`cycles` (0 on the truth state source)."""
-        return np.asarray(self._est_ticks, dtype=np.int64)
+        return np.frombuffer(self._est_ticks, dtype=np.int64).copy()
 
     @property
     def ticks(self) -> int:
@@ -374,8 +376,8 @@ class Processor:
 
     def clear(self) -> None:
         """Forget the recorded ticks (the kernels' state is untouched)."""
-        self._ticks.clear()
-        self._est_ticks.clear()
+        del self._ticks[:]
+        del self._est_ticks[:]
         self._pending_est = 0
 
     def stats(self) -> dict[str, Any]:
