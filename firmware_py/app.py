@@ -586,8 +586,9 @@ class Firmware:
                 s.t_state = f[0]
                 s.pos[:] = f[1:4]
                 s.vel[:] = f[4:7]
-                s.arms[:] = f[7:11]
-                s.folds[:] = f[11:15]
+                if math.isfinite(sum(f[7:15])):      # a NaN arm reading is refused, as the encoder driver does
+                    s.arms[:] = f[7:11]
+                    s.folds[:] = f[11:15]
                 t_new = s.t_quat if s.t_quat == s.t_state else -1
             else:
                 continue

@@ -133,9 +133,17 @@ class SensorInput:
             smp.gps_eph, smp.gps_epv, smp.gps_yaw = self.gps_eph, self.gps_epv, self.gps_yaw
 
     def on_encoders(self, f: tuple) -> None:
-        """``PRUNEFC_HIL_ENCODERS`` wire fields: time, length[4], fold[4]."""
-        self.enc_lengths[:] = f[1:5]
-        self.enc_folds[:] = f[5:9]
+        """``PRUNEFC_HIL_ENCODERS`` wire fields: time, length[4], fold[4].
+
+        A non-finite reading is refused (counted in ``rejected``) and the last good one kept: the
+        control allocation is built from these, and one NaN there would be every rotor's command.
+        The tick still completes on this frame."""
+        # one sum is non-finite iff some reading is (8 float32 magnitudes cannot overflow a double)
+        if math.isfinite(sum(f[1:9])):
+            self.enc_lengths[:] = f[1:5]
+            self.enc_folds[:] = f[5:9]
+        else:
+            self.rejected += 1
         self.t_encoders = f[0]
 
     def feed(self, msgid: int, fields: tuple) -> bool:

@@ -159,3 +159,18 @@ def test_home_is_the_local_origin():
     lat, lon, alt = geodetic(0.0, 0.0, 0.0)
     assert alt == HOME_ALT_M
     assert ned_from_geodetic(lat, lon, alt) == (0.0, 0.0, 0.0)
+
+
+def test_a_non_finite_encoder_reading_is_refused_and_the_last_good_one_kept():
+    """One NaN in the allocation's inputs would be every rotor's command: the driver keeps the last arm state."""
+    sens = SensorInput()
+    sens.on_encoders((1000, 0.2, 0.21, 0.22, 0.23, 0.0, 0.1, -0.1, 0.2))
+    good = (sens.enc_lengths.copy(), sens.enc_folds.copy())
+    for bad in (math.nan, math.inf, -math.inf):
+        sens.on_encoders((2000, 0.3, bad, 0.3, 0.3, 0.0, 0.0, 0.0, 0.0))
+        sens.on_encoders((3000, 0.3, 0.3, 0.3, 0.3, 0.0, 0.0, bad, 0.0))
+        assert np.array_equal(sens.enc_lengths, good[0]) and np.array_equal(sens.enc_folds, good[1])
+        assert sens.t_encoders == 3000       # the tick still completes on the frame
+    assert sens.rejected == 6
+    sens.on_encoders((4000, 0.3, 0.3, 0.3, 0.3, 0.0, 0.0, 0.0, 0.0))
+    assert np.allclose(sens.enc_lengths, 0.3) and sens.rejected == 6
