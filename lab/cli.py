@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("lab.sweep_cli", "Monte Carlo sweep of scenarios x controllers x seeds on Dask"),
     "tune": ("lab.tune_cli", "tune a controller on training seeds, judge it on held-out seeds"),
     "bench": ("lab.bench", "host speed figures of every part"),
+    "profile": ("lab.profiling", "where a lockstep tick's time goes, per process (py-spy)"),
     "mcu-budget": ("lab.mcu.cli", "cycle budget of the control tick on MCU targets"),
 }
 
