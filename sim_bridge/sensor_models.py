@@ -18,6 +18,13 @@ same seed and the same plant trajectory give the same readings, bit for bit.
 random walks, the hard-iron residual, the GNSS errors); rates, latency,
 quantisation, ranges and the user-set raw hard-iron offset are not scaled.
 K = 0 gives ideal sensors that are still quantised, saturated, and delayed.
+
+Speed: :meth:`SensorSuite.sample` runs every plant tick, so its per-tick work (the IMU
+with its lever-arm, moving-CoG and touchdown terms, the quantisers, the magnetometer and
+barometer at their rates, the scheduling and the readings object) is done in C by
+``sim_bridge._csensors`` when that is built.  :meth:`SensorSuite.sample_python` (a suite
+built with ``use_c=False``) is the definition it repeats, bit for bit; the numpy draws,
+the GNSS and anything unusual stay in Python and are called from the C.
 """
 from __future__ import annotations
 
@@ -32,6 +39,13 @@ import numpy as np
 from prunefc.massprops import mass_properties
 
 from .sensors import HOME_ALT_M, MAG_NED, geodetic, pressure_hpa
+
+try:                             # the per-tick path in C (sim_bridge/_csensors.pyx); the Python below defines it
+    from ._csensors import SampleCore as _SampleCore
+except ImportError:              # not built: the Python path alone
+    _SampleCore = None
+#: True when the C per-tick path is built (then it is every suite's default)
+HAVE_C = _SampleCore is not None
 
 G0 = 9.80665                   #: standard gravity, m/s^2 (converts datasheet g and ug)
 ISA_T0_C = 15.0                #: ISA sea-level temperature, deg C
@@ -511,9 +525,19 @@ class SensorSuite:
     """All sensors of one vehicle.
 
     ``reset(plant)`` after ``plant.reset``; ``sample(plant)`` once per tick, before ``plant.step``.
+
+    ``use_c`` picks the per-tick path: the C one (``sim_bridge._csensors``, the default when
+    it is built) or :meth:`sample_python`, which defines it; the two give the same readings
+    bit for bit.  ``use_c=True`` without the extension raises ImportError.
     """
 
-    def __init__(self, spec: SensorSpec, seed: int, dt: float = 0.001) -> None:
+    def __init__(self, spec: SensorSpec, seed: int, dt: float = 0.001, use_c: bool | None = None) -> None:
+        if use_c is None:
+            use_c = _SampleCore is not None
+        elif use_c and _SampleCore is None:
+            raise ImportError("sim_bridge._csensors is not built (python setup.py build_ext --inplace)")
+        self.use_c = bool(use_c)
+        self._core = None
         if not isinstance(spec, SensorSpec):
             raise TypeError(f"spec must be a SensorSpec, got {type(spec).__name__}")
         dt_usec = round(dt * 1e6)
@@ -596,11 +620,13 @@ class SensorSuite:
                                  + np.asarray(spec.mag.hard_iron)).tolist())
         self._mag_rows: list = []
         self._mag_i = 0
+        self._mag_drawn = False
         self._mag_due = t0
         # barometer: drift starts at 0 (the field calibration); drift path and noise in blocks
         self._baro_drift = 0.0
         self._baro_rows: list = []
         self._baro_i = 0
+        self._baro_drawn = False
         self._baro_due = t0
         # GNSS: stationary Gauss-Markov start; fixes at t0 + j P describe the truth at t0 + j P - L.
         # Before t0 the vehicle rested at its reset state, so the fixes whose truth time is
@@ -620,12 +646,42 @@ class SensorSuite:
         self._store_due = t0 + j * period - lag
         self._next_event = t0
         self._ready = True
+        if self.use_c:
+            self._start_core()
+
+    def _start_core(self) -> None:
+        """Hand the per-tick state just reset to the C path; ``sample`` is then the core's (no Python frame)."""
+        from .plant import Plant           # here, so that importing the sensor models does not import the plant
+        imu, enc, mag, baro = self.spec.imu, self.spec.encoders, self.spec.mag, self.spec.baro
+
+        def rounder(lsb: float) -> tuple[float, float]:       # the constants of _rounder and _rounder4
+            return (1.0 / lsb if lsb > 0.0 else 0.0, lsb)
+
+        self._core = core = _SampleCore(
+            self, SensorReadings,
+            (*_codes(imu.gyro_range, imu.gyro_lsb), imu.gyro_lsb),
+            (*_codes(imu.accel_range, imu.accel_lsb), imu.accel_lsb), imu.gyro_range, imu.accel_range,
+            rounder(enc.length_lsb_m), rounder(enc.fold_lsb_rad), IMPACT_MAX,
+            (*_codes(mag.range, mag.lsb), mag.lsb), mag.range,
+            rounder(baro.pressure_lsb_hpa), rounder(baro.temperature_lsb_c),
+            MAG_NED, HOME_ALT_M, ISA_T0_C, ISA_LAPSE_K_PER_M, baro.temperature_offset_c, pressure_hpa,
+            getattr(type(self._plant), "on_ground", None) is Plant.on_ground)
+        self.sample = core.sample
 
     # ------------------------------------------------------------------ noise blocks
     def _imu_block(self) -> list:
+        return self._imu_block_array().tolist()
+
+    def _imu_normals(self) -> np.ndarray:
+        """The standard normals of the next IMU block, shape (n, 12): gyro and accel white, gyro and accel walk."""
         n = _BLOCK if self._imu_n else max(1, _BLOCK // _FIRST)
         self._imu_n = n
-        z = self._rng["imu"].standard_normal((n, 12))
+        return self._rng["imu"].standard_normal((n, 12))
+
+    def _imu_block_array(self) -> np.ndarray:
+        """The next block of IMU noise rows ``(gyro white + bias, accel white + bias)``, shape (n, 6)."""
+        z = self._imu_normals()
+        n = len(z)
         out = np.empty((n, 6))
         for col, bias, white, walk in ((0, "_gyro_bias", self._imu_white[0], self._imu_walk[0]),
                                        (3, "_accel_bias", self._imu_white[1], self._imu_walk[1])):
@@ -637,16 +693,26 @@ class SensorSuite:
             setattr(self, bias, start + path[-1])
             out[:, col:col + 3] += z[:, col:col + 3] * white
         self._imu_i = 0
-        return out.tolist()
+        return out
 
     def _mag_block(self) -> list:
-        z = self._rng["mag"].standard_normal((_BLOCK_SLOW if self._mag_rows else max(1, _BLOCK_SLOW // _FIRST), 3))
+        return self._mag_block_array().tolist()
+
+    def _mag_block_array(self) -> np.ndarray:
+        """The next block of magnetometer white noise, shape (n, 3)."""
+        z = self._rng["mag"].standard_normal((_BLOCK_SLOW if self._mag_drawn else max(1, _BLOCK_SLOW // _FIRST), 3))
+        self._mag_drawn = True
         self._mag_i = 0
-        return (z * (self.spec.noise_scale * np.asarray(self.spec.mag.noise))).tolist()
+        return z * (self.spec.noise_scale * np.asarray(self.spec.mag.noise))
 
     def _baro_block(self) -> list:
+        return self._baro_block_array().tolist()
+
+    def _baro_block_array(self) -> np.ndarray:
+        """The next block of barometer rows ``(pressure drift + white, temperature white)``, shape (n, 2)."""
         b, k = self.spec.baro, self.spec.noise_scale
-        n = _BLOCK_SLOW if self._baro_rows else max(1, _BLOCK_SLOW // _FIRST)
+        n = _BLOCK_SLOW if self._baro_drawn else max(1, _BLOCK_SLOW // _FIRST)
+        self._baro_drawn = True
         z = self._rng["baro"].standard_normal((n, 3))
         inc = z[:, 1] * (k * b.pressure_random_walk * math.sqrt(self._baro_period * 1e-6))
         path = np.cumsum(inc)
@@ -658,7 +724,7 @@ class SensorSuite:
         out[:, 0] = drift + z[:, 0] * (k * b.pressure_noise_hpa)
         out[:, 1] = z[:, 2] * (k * b.temperature_noise_c)
         self._baro_i = 0
-        return out.tolist()
+        return out
 
     def _gnss_block(self) -> list:
         n = _BLOCK_SLOW if self._gnss_rows else max(1, _BLOCK_SLOW // _FIRST)
@@ -722,7 +788,7 @@ class SensorSuite:
 
     def _slow(self, t: int, s: list):
         """The magnetometer, barometer and GNSS at a tick where one of them (or the GNSS history) is due."""
-        mag = pressure = temperature = gps = None
+        mag = pressure = temperature = None
         if t >= self._mag_due:
             self._mag_due += self._mag_period * ((t - self._mag_due) // self._mag_period + 1)
             if self._mag_i >= len(self._mag_rows):
@@ -748,6 +814,13 @@ class SensorSuite:
             alt = HOME_ALT_M - s[2]
             pressure = self._q_pressure(pressure_hpa(alt) + n[0])
             temperature = self._q_temp(ISA_T0_C - ISA_LAPSE_K_PER_M * alt + self.spec.baro.temperature_offset_c + n[1])
+        gps = self._gnss_sample(t, s)
+        self._next_event = min(self._mag_due, self._baro_due, self._gnss_due, self._store_due)
+        return mag, pressure, temperature, gps
+
+    def _gnss_sample(self, t: int, s: list) -> GpsFix | None:
+        """Keep the truth a future fix describes and deliver the fix due (None if none is, this tick)."""
+        gps = None
         if t >= self._store_due:         # the truth a future fix will describe
             self._history.append((t, s))
             self._store_due += self._gnss_period * ((t - self._store_due) // self._gnss_period + 1)
@@ -762,8 +835,7 @@ class SensorSuite:
             g = self.spec.gnss
             gps = GpsFix(t_meas, lat, lon, alt, (past[3] + e[3], past[4] + e[4], past[5] + e[5]),
                          g.eph_m, g.epv_m, g.fix_type, g.satellites, self._heading(past) if g.heading else None)
-        self._next_event = min(self._mag_due, self._baro_due, self._gnss_due, self._store_due)
-        return mag, pressure, temperature, gps
+        return gps
 
     def _heading(self, past: list) -> float:
         """The baseline's heading (deg, [0, 360)) at the state a fix describes, with its noise."""
@@ -816,7 +888,22 @@ class SensorSuite:
         return gx + bx, gy + by, gz + bz
 
     def sample(self, plant) -> SensorReadings:
-        """The readings at ``plant.time_usec`` (call once per tick, before ``plant.step``)."""
+        """The readings at ``plant.time_usec`` (call once per tick, before ``plant.step``).
+
+        After ``reset`` with ``use_c`` this name is bound to the C core's ``sample`` on the
+        instance; this method is what a call through the class (or before ``reset``) reaches.
+        """
+        if self._core is not None:
+            return self._core.sample(plant)
+        return self.sample_python(plant)
+
+    def sample_python(self, plant) -> SensorReadings:
+        """The Python definition of :meth:`sample` (the C path repeats its arithmetic, operation by operation).
+
+        Only for a suite built with ``use_c=False``: with the C path the per-tick state lives in the core.
+        """
+        if self._core is not None:
+            raise RuntimeError("sample_python on a suite whose per-tick state is in C (build it with use_c=False)")
         t = plant.time_usec
         eng = self._engine
         if eng is not None and plant is self._plant:     # the same values without the public copies

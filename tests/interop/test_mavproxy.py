@@ -89,7 +89,8 @@ def test_mavproxy_connects_fetches_parameters_changes_modes_and_flies(tmp_path):
 
         assert mp.wait(r"Mode GUIDED", DEADLINE_S, since), mp.tail()    # ArduCopter takes off in GUIDED
         assert mp.wait(r"DO_SET_MODE: ACCEPTED", DEADLINE_S, mp.send("mode GUIDED")), mp.tail()
-        assert int(mp.status("HEARTBEAT", DEADLINE_S)["custom_mode"]) == 4          # GUIDED: OFFBOARD here
+        # GUIDED: OFFBOARD here; the mode shows in the next 1 Hz HEARTBEAT, which may not be in yet
+        _wait_status(mp, "HEARTBEAT", "custom_mode", lambda m: m == 4, "not in GUIDED")
         lat, lon, _ = geodetic(1.2, 0.8, 0.0)      # short moves: little time in the air
         assert mp.wait(r"DO_REPOSITION: ACCEPTED", DEADLINE_S, mp.send(f"guided {lat:.7f} {lon:.7f} 2.5")), mp.tail()
         _wait_status(mp, "LOCAL_POSITION_NED", "x", lambda x: x > 1.0, "not at the guided point")

@@ -6,12 +6,14 @@ variance over seeds, the rigid-body kinematics of an offset mount
 (``omega x (omega x r)``) and of a CoG that moves with the arms (from the part
 masses, not from ``prunefc.massprops``), and a state history replayed by hand for
 the GNSS latency.  Chi-square bounds are taken at a two-sided false-failure
-probability of 1e-6 each.
+probability of 1e-6 each.  The C per-tick path (sim_bridge._csensors) is checked
+against the Python definition, ``SensorSuite(use_c=False)``, bit for bit.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+import struct
+from dataclasses import fields, replace
 from statistics import NormalDist
 
 import numpy as np
@@ -20,9 +22,11 @@ import pytest
 from prunefc.airframe import AirframeError, load_airframe
 from prunefc.massprops import mass_properties
 from prunefc.scenario import ScenarioError, load_scenario, load_world
+import sim_bridge.sensor_models as sm
 from sim_bridge.plant import Plant
 from sim_bridge.sensor_models import (
-    GNSS_PRESETS, BaroSpec, EncoderSpec, GnssSpec, ImuSpec, MagSpec, SensorSpec, SensorSuite, _CogModel)
+    GNSS_PRESETS, BaroSpec, EncoderSpec, GnssSpec, GpsFix, ImuSpec, MagSpec, SensorReadings, SensorSpec, SensorSuite,
+    _CogModel)
 from sim_bridge.sensors import HOME_ALT_M, MAG_NED, geodetic, magnetometer_body, pressure_hpa
 
 AF = load_airframe("paper")
@@ -771,3 +775,124 @@ def test_a_touchdown_shows_in_the_accelerometer_as_the_velocity_it_stops():
     assert plant.on_ground and np.linalg.norm(plant.velocity_ned) == 0.0
     # the integrated velocity is back to rest, to within the 16-bit accelerometer steps summed
     assert np.linalg.norm(v) < 0.02, v
+
+
+# ---------------------------------------------------------------- the C per-tick path against the Python definition
+def _bits(value):
+    """``value`` (a reading, fix, tuple or number) with every float replaced by its IEEE-754 bytes."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if isinstance(value, (tuple, list)):
+        return tuple(_bits(v) for v in value)
+    if isinstance(value, (SensorReadings, GpsFix)):
+        return (type(value).__name__,) + tuple(_bits(getattr(value, f.name)) for f in fields(value))
+    assert value is None or (isinstance(value, int) and not isinstance(value, bool)), value
+    return value
+
+
+def _flight_commands(k: int, hover: float):
+    """A drop from 0.3 m (touchdown), arms moving on the ground, a climb with the arms and folds moving, a landing."""
+    if k < 600:
+        return [0.3 * hover] * 4, [0.2] * 4, [0.0] * 4
+    if k < 1400:
+        return [0.0] * 4, [0.15, 0.25, 0.2, 0.17], [0.3, 0.0, -0.2, 0.1]
+    if k < 2800:
+        return [1.12 * hover] * 4, [0.24, 0.16, 0.22, 0.2], [-0.1, 0.25, 0.0, -0.3]
+    return [0.75 * hover] * 4, [0.2, 0.2, 0.18, 0.23], [0.0, 0.0, 0.2, 0.0]
+
+
+SPEC_VARIANTS = {
+    "default-offset": {"imu": {"imu_position": [0.03, -0.01, -0.02]}},
+    "unquantised": {"imu": {"gyro_lsb": 0.0, "imu_position": [0.0, 0.02, 0.01]}, "mag": {"lsb": 0.0},
+                    "baro": {"pressure_lsb_hpa": 0.01, "temperature_lsb_c": 0.01},
+                    "encoders": {"length_lsb_m": 0.0, "fold_noise_rad": 2e-3}, "gnss": "standard"},
+    # unquantised with a long lever arm: a rounding difference in the rotational terms reaches the reading
+    "lever": {"imu": {"gyro_lsb": 0.0, "accel_lsb": 0.0, "imu_position": [0.25, -0.2, 0.1]}},
+    "narrow": {"imu": {"gyro_range": 0.5, "accel_range": 15.0, "accel_lsb": 0.0},
+               "mag": {"range": 0.3, "rate_hz": 1000.0}, "baro": {"rate_hz": 1000.0},
+               "encoders": {"length_noise_m": 1e-4, "fold_lsb_rad": 0.0}},
+}
+
+
+#: (plant backend, spec variant, noise scale, seed): every variant and scale on the C plant, two on the Python one
+C_PATH_CASES = ([("c", v, k, s) for v in sorted(SPEC_VARIANTS) for k, s in ((0.0, 0), (1.0, 1), (3.0, 7))]
+                + [("python", "default-offset", 1.0, 2), ("python", "unquantised", 0.0, 3)])
+
+
+@pytest.mark.skipif(not sm.HAVE_C, reason="sim_bridge._csensors is not built")
+@pytest.mark.parametrize("backend, variant, noise_scale, seed", C_PATH_CASES)
+def test_the_c_path_gives_the_python_readings_bit_for_bit(backend, variant, noise_scale, seed):
+    """One plant, two suites sampling it every tick (the C path and the Python definition), 4000 ticks of a
+    flight that lands (the touchdown impulse), moves its arms on the ground and in the air, and lands again."""
+    n = 4000 if backend == "c" else 1500
+    plant = Plant(AF, backend=backend, seed=seed)
+    plant.reset(position_ned=(0.0, 0.0, -0.3), on_ground=False)
+    plant.set_wind((1.0, -0.5, 0.0), w20=2.0)
+    spec = replace(SensorSpec.from_mapping(SPEC_VARIANTS[variant]), noise_scale=noise_scale)
+    fast, slow = SensorSuite(spec, seed=seed, use_c=True), SensorSuite(spec, seed=seed, use_c=False)
+    fast.reset(plant)
+    slow.reset(plant)
+    seen = {"impact": 0, "cog moving": 0, "ground hold": 0, "mag": 0, "baro": 0, "gps": 0}
+    for k in range(n):
+        a, b = fast.sample(plant), slow.sample(plant)
+        assert _bits(a) == _bits(b), (k, a, b)
+        seen["impact"] += slow._impact != (0.0, 0.0, 0.0)
+        seen["cog moving"] += slow._cog_rate is not None
+        seen["ground hold"] += plant.on_ground and not plant.omega_body.any()
+        seen["mag"] += b.mag is not None
+        seen["baro"] += b.pressure_hpa is not None
+        seen["gps"] += b.gps is not None
+        if k % 997 == 5:                  # a repeated call at the same time (no new tick) agrees too
+            assert _bits(fast.sample(plant)) == _bits(slow.sample(plant))
+        plant.step(*_flight_commands(k, AF.hover_speed))
+    assert all(seen.values()), seen       # every branch of the per-tick path was flown
+
+
+@pytest.mark.skipif(not sm.HAVE_C, reason="sim_bridge._csensors is not built")
+def test_the_c_path_through_public_properties_and_a_fake_plant():
+    """The paths that read no engine views: a plant seen through its properties, and a fake plant with no airframe
+    (the CoG from ``plant.mass_properties``) whose CoG and mount give the lever-arm and moving-CoG terms."""
+    real = Plant(AF, backend="c", seed=2)
+    real.reset(position_ned=(0.0, 0.0, -0.3), on_ground=False)
+    spec = SensorSpec.from_mapping({"imu": {"imu_position": [0.01, 0.02, -0.03]}})
+    public = PublicOnly(real)
+    fast, slow = SensorSuite(spec, seed=4, use_c=True), SensorSuite(spec, seed=4, use_c=False)
+    fast.reset(public)
+    slow.reset(public)
+    for k in range(2000):
+        assert _bits(fast.sample(public)) == _bits(slow.sample(public)), k
+        real.step(*_flight_commands(k, AF.hover_speed))
+    fake = FakePlant()
+    fake.w = [0.4, -0.2, 0.3]
+    fast, slow = SensorSuite(spec, seed=5, use_c=True), SensorSuite(spec, seed=5, use_c=False)
+    fast.reset(fake)
+    slow.reset(fake)
+    for k in range(1500):
+        fake.cog = (0.001 * math.sin(k * 0.01), 0.0, -0.002) if 300 < k < 900 else fake.cog
+        fake.lengths = [0.2 + 0.01 * math.sin(k * 0.01)] * 4 if 300 < k < 900 else fake.lengths
+        fake.w = [0.4 + 1e-3 * k, -0.2, 0.3]
+        fake.on_ground = 1000 < k < 1200
+        if k == 1000:
+            fake.v = [0.0, 0.0, 2.0]                   # the drop the touchdown at 1001 stops
+        assert _bits(fast.sample(fake)) == _bits(slow.sample(fake)), k
+        fake.tick()
+
+
+@pytest.mark.skipif(not sm.HAVE_C, reason="sim_bridge._csensors is not built")
+def test_the_c_path_raises_where_the_python_does():
+    for use_c in (True, False):
+        suite = SensorSuite(SensorSpec(), seed=0, use_c=use_c)
+        with pytest.raises(RuntimeError, match="before reset"):
+            suite.sample(FakePlant())
+        plant = FakePlant()
+        suite.reset(plant)
+        suite.sample(plant)
+        plant.tick()
+        plant.w = [math.nan, 0.0, 0.0]                 # math.floor(nan) in the quantiser
+        with pytest.raises(ValueError):
+            suite.sample(plant)
+    suite = SensorSuite(SensorSpec(), seed=0)
+    assert suite.use_c                                 # the C path is the default when built
+    suite.reset(FakePlant())
+    with pytest.raises(RuntimeError, match="use_c=False"):
+        suite.sample_python(FakePlant())               # its per-tick state is in the core
