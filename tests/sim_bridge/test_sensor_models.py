@@ -816,7 +816,9 @@ SPEC_VARIANTS = {
 
 #: (plant backend, spec variant, noise scale, seed): every variant and scale on the C plant, two on the Python one
 C_PATH_CASES = ([("c", v, k, s) for v in sorted(SPEC_VARIANTS) for k, s in ((0.0, 0), (1.0, 1), (3.0, 7))]
-                + [("python", "default-offset", 1.0, 2), ("python", "unquantised", 0.0, 3)])
+                # the Python plant steps at ~0.5 kHz: its two cases (9 s each) run with the slow set
+                + [pytest.param("python", "default-offset", 1.0, 2, marks=pytest.mark.slow),
+                   pytest.param("python", "unquantised", 0.0, 3, marks=pytest.mark.slow)])
 
 
 @pytest.mark.skipif(not sm.HAVE_C, reason="sim_bridge._csensors is not built")
