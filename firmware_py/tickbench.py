@@ -12,7 +12,12 @@ two-process lockstep figure (``lab.link_bench``) includes.
 Keys: ``fw_tick_us`` (wall time per tick, all of the above),
 ``fw_control_task_p50_us`` / ``_p99_us`` / ``_max_us`` (the scheduler's own
 accounting of the control task), ``fw_telemetry_task_p50_us``,
-``fw_ticks_per_s`` (1e6 / fw_tick_us).
+``fw_ticks_per_s`` (1e6 / fw_tick_us), ``fw_telemetry_cpu_frac`` (the telemetry task's
+time over the firmware's whole time in the window, the bench's own socket calls left out:
+its share of the firmware's CPU at the configured stream rates, the streams sent to a real
+UDP socket). Measured here rather than against the real sim, where the sim woken by the
+actuator frames preempts the firmware on their shared CPU and its tick lands in the
+clock of whatever task runs next.
 """
 from __future__ import annotations
 
@@ -40,8 +45,12 @@ def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTE
     from .app import Firmware, FirmwareConfig
 
     m = mavlink()
-    fw = Firmware(FirmwareConfig(gcs_port=0, api_port=0, gcs_remote=None, api_remote=None, quiet=True,
-                                 controller=controller))
+    # the telemetry goes somewhere real: a bound UDP socket nobody reads (the kernel drops what overflows it),
+    # so each send costs what it costs with a ground station listening
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    fw = Firmware(FirmwareConfig(gcs_port=0, api_port=0, gcs_remote=sink.getsockname(),
+                                 api_remote=sink.getsockname(), quiet=True, controller=controller))
     plant_end, fw_end = socket.socketpair()
     fw_end.setblocking(False)
     plant_end.setblocking(False)
@@ -54,26 +63,38 @@ def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTE
         fw._poll_hil(0)
         fw._on_hil_messages()
         fw.vehicle.arm()
-        start = wall.perf_counter()
+        tel_runs_before = fw.t_telemetry.stats.runs
+        harness = 0.0           # the bench's own socket calls (the plant's end), left out of the firmware's time
+        clock = wall.perf_counter
+        start = clock()
         for k in range(1, ticks):
+            h0 = clock()
             plant_end.send(frames[k])
+            h1 = clock()
             fw._poll_hil(0)
             fw._on_hil_messages()
             fw._wall_fallback()
+            h2 = clock()
             try:
                 plant_end.recv(65536)
             except BlockingIOError:
                 pass
-        elapsed = wall.perf_counter() - start
+            harness += (h1 - h0) + (clock() - h2)
+        elapsed = clock() - start
         ctl = fw.scheduler.summary(fw.t_control)
         tel = fw.scheduler.summary(fw.t_telemetry)
+        runs = fw.t_telemetry.stats.runs - tel_runs_before
+        tel_total_us = float(fw.t_telemetry.stats.recent_exec_us()[-runs:].sum()) if runs else 0.0
     finally:
         fw.close()
         plant_end.close()
+        sink.close()
     tick_us = 1e6 * elapsed / (ticks - 1)
+    fw_us = 1e6 * (elapsed - harness)
     return {"fw_tick_us": tick_us, "fw_ticks_per_s": 1e6 / tick_us,
             "fw_control_task_p50_us": ctl.exec_p50_us, "fw_control_task_p99_us": ctl.exec_p99_us,
-            "fw_control_task_max_us": ctl.exec_max_us, "fw_telemetry_task_p50_us": tel.exec_p50_us}
+            "fw_control_task_max_us": ctl.exec_max_us, "fw_telemetry_task_p50_us": tel.exec_p50_us,
+            "fw_telemetry_cpu_frac": tel_total_us / fw_us if fw_us > 0 else float("nan")}
 
 
 def bench(quick: bool = False) -> dict[str, float]:

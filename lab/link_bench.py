@@ -4,9 +4,7 @@
   processes in lockstep, the vehicle armed and hovering; plant ticks per wall
   second, from the plant time the sim reports on its control port;
   ``lockstep_sim_cpu_us`` / ``lockstep_fw_cpu_us`` the CPU time (user + system)
-  each process spends per tick in that window; ``fw_telemetry_cpu_frac`` the
-  share of the firmware's CPU that its telemetry task takes (the task's own
-  load as PRUNEFC_TIMING reports it, over ``lockstep_fw_cpu_us``).
+  each process spends per tick in that window.
 - ``pingpong_per_s``: the bare reference, in the same run: two processes, one
   blocking UDP socket each on loopback, stock pymavlink (its bundled
   ``common`` dialect, ``pack`` and ``parse_buffer``) and nothing of ours but
@@ -212,9 +210,6 @@ def lockstep_run(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         with Stack(StackConfig(lockstep=True, quiet=True, log_dir=tmp)) as st, \
                 SimControl(*st.control_addr) as sim, Vehicle(st.endpoints()["gcs_url"]) as v:
-            timing: dict = {}
-            v.add_listener(lambda msg: timing.__setitem__(msg.task_name, msg)
-                           if msg.get_type() == "PRUNEFC_TIMING" else None)
             v.wait_heartbeat()
             v.wait_until(lambda: v.position() is not None, 60.0, "the plant's first state")  # arming needs it
             v.arm()
@@ -224,15 +219,10 @@ def lockstep_run(seconds: float, wall: WallClock = SYSTEM) -> dict[str, float]:
             wall.sleep(seconds)
             t_b, w_b = _plant_time_usec(sim), wall.perf_counter()
             cpu_b = (_cpu_s(st.sim.pid), _cpu_s(st.fw.pid))
-            tel = timing.get("telemetry")
     ticks = (t_b - t_a) / 1000.0
     per_tick = [(b - a) * 1e6 / ticks if ticks > 0 else float("nan") for a, b in zip(cpu_a, cpu_b)]
     out = {"lockstep_ticks_per_s": ticks / (w_b - w_a),
            "lockstep_sim_cpu_us": per_tick[0], "lockstep_fw_cpu_us": per_tick[1]}
-    if tel is not None:
-        # the task's load is its mean execution over its period of plant time: per 1 ms tick that is
-        # load % of 1000 us, against the firmware's whole CPU per tick
-        out["fw_telemetry_cpu_frac"] = tel.load / 100.0 * 1000.0 / per_tick[1]
     return out
 
 
