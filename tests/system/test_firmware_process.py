@@ -95,6 +95,7 @@ def test_bench_provider_reports_the_firmware_figures():
     from firmware_py import tickbench
     fig = tickbench.measure(300)
     assert set(fig) == {"fw_tick_us", "fw_ticks_per_s", "fw_control_task_p50_us", "fw_control_task_p99_us",
-                        "fw_control_task_max_us", "fw_telemetry_task_p50_us"}
+                        "fw_control_task_max_us", "fw_telemetry_task_p50_us", "fw_telemetry_cpu_frac"}
     assert 0 < fig["fw_control_task_p50_us"] <= fig["fw_control_task_p99_us"] <= fig["fw_control_task_max_us"]
+    assert 0 < fig["fw_telemetry_cpu_frac"] < 1        # a share of the firmware's own time
     assert fig["fw_ticks_per_s"] == pytest.approx(1e6 / fig["fw_tick_us"])
