@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 SOURCES := pyproject.toml setup.py $(wildcard cext/*.pyx cext/*.pxd cext/src/*.c cext/include/*.h \
            sim_bridge/*.pyx sim_bridge/*.pxd sim_bridge/csrc/*.c sim_bridge/csrc/*.h prunefc/*.pyx)
 
-.PHONY: demo test test-all bench mcu-budget reproduce clean setup
+.PHONY: demo test test-all bench mcu-budget reproduce study clean setup
 
 setup: $(STAMP)
 
@@ -37,6 +37,11 @@ mcu-budget: $(STAMP)
 
 reproduce: $(STAMP)
 	$(VENV)/bin/prunefc reproduce --out results
+
+# the statistical comparison of docs/results.md (1,344 runs of 32 seeds; 35 min on one worker here):
+# rows, summary and table in results/study, the figures in docs/figures
+study: $(STAMP)
+	$(VENV)/bin/prunefc study --seeds 32 --out results/study --figures docs/figures
 
 clean:
 	rm -rf build $(VENV) *.egg-info

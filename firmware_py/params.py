@@ -15,6 +15,13 @@ Presets:
   closed-loop pole at 0.07 rad/s and its z TD asks for 21 m/s^2, so it is
   retuned by bandwidth parameterisation.  docs/controller.md gives the reason
   for each changed value.
+- ``hand``: every row as set by hand, before ``prunefc tune`` (the same seeded
+  optimizer, budget, training seeds and objective for ADRC, PID and LQR;
+  records in prunefc/studies/).  A study's best trial became the default only
+  where it beat its start on the held-out seeds: the PID's did, so the PID rows
+  of ``tuned`` are the optimizer's and ``hand`` keeps the old ones; the LQR's and
+  the ADRC's did not, so their rows are the same in both (docs/controller.md,
+  "Equal tuning").
 
 ADRC channel names: ``X Y Z`` (NED position), ``ROLL PTCH YAW`` (ZYX Euler).
 Per-channel fields (``ADRC_<CH>_<F>``): ``TDR`` TD speed factor r, ``TDH``
@@ -172,19 +179,21 @@ def _adrc_rows() -> list[Param]:
 
 
 #: PID baseline (firmware_py.pid): cascaded position P -> velocity PI(D) -> attitude P -> rate PID.
+#: The eight gains of the tuning space (lab/tune.py) are `prunefc tune --controller pid`'s best trial
+#: (prunefc/studies/tuned-pid.json, docs/controller.md "Equal tuning"); their hand values are HAND_PID.
 PID_DEFAULTS: dict[str, tuple[float, float, float, str, str]] = {
     # name: (default, min, max, unit, description)
-    "PID_XY_P": (1.0, 0.0, 20.0, "1/s", "horizontal position P -> velocity setpoint"),
-    "PID_Z_P": (1.5, 0.0, 20.0, "1/s", "vertical position P -> velocity setpoint"),
-    "PID_VXY_P": (2.0, 0.0, 50.0, "1/s", "horizontal velocity P -> acceleration"),
-    "PID_VXY_I": (0.6, 0.0, 50.0, "1/s^2", "horizontal velocity I"),
-    "PID_VZ_P": (4.0, 0.0, 50.0, "1/s", "vertical velocity P -> acceleration"),
-    "PID_VZ_I": (3.0, 0.0, 50.0, "1/s^2", "vertical velocity I"),
+    "PID_XY_P": (0.3978646231257773, 0.0, 20.0, "1/s", "horizontal position P -> velocity setpoint"),
+    "PID_Z_P": (2.4469339445606906, 0.0, 20.0, "1/s", "vertical position P -> velocity setpoint"),
+    "PID_VXY_P": (2.281468701322465, 0.0, 50.0, "1/s", "horizontal velocity P -> acceleration"),
+    "PID_VXY_I": (0.4864264572209154, 0.0, 50.0, "1/s^2", "horizontal velocity I"),
+    "PID_VZ_P": (10.032331449945936, 0.0, 50.0, "1/s", "vertical velocity P -> acceleration"),
+    "PID_VZ_I": (8.569305246854817, 0.0, 50.0, "1/s^2", "vertical velocity I"),
     "PID_VEL_MAX": (3.0, 0.1, 20.0, "m/s", "velocity setpoint limit"),
     "PID_ACC_IMAX": (6.0, 0.0, 20.0, "m/s^2", "velocity integral limit (anti-windup clamp)"),
-    "PID_ATT_P": (4.0, 0.0, 50.0, "1/s", "roll/pitch angle P -> rate setpoint"),
+    "PID_ATT_P": (2.171891763417877, 0.0, 50.0, "1/s", "roll/pitch angle P -> rate setpoint"),
     "PID_YAW_P": (1.0, 0.0, 50.0, "1/s", "yaw angle P -> rate setpoint"),
-    "PID_RATE_P": (16.0, 0.0, 200.0, "1/s", "roll/pitch rate P -> angular acceleration"),
+    "PID_RATE_P": (11.15222546528168, 0.0, 200.0, "1/s", "roll/pitch rate P -> angular acceleration"),
     "PID_RATE_I": (8.0, 0.0, 200.0, "1/s^2", "roll/pitch rate I"),
     "PID_RATE_D": (0.0, 0.0, 10.0, "-", "roll/pitch rate D"),
     "PID_YRATE_P": (2.0, 0.0, 200.0, "1/s", "yaw rate P -> angular acceleration"),
@@ -192,6 +201,10 @@ PID_DEFAULTS: dict[str, tuple[float, float, float, str, str]] = {
     "PID_RATE_MAX": (1.0, 0.05, 10.0, "rad/s", "roll/pitch/yaw rate setpoint limit"),
     "PID_AACC_IMAX": (2.0, 0.0, 20.0, "rad/s^2", "rate integral limit (anti-windup clamp)"),
 }
+
+#: The PID gains as set by hand (bandwidth separation 1 : 2 : 4 : 16 rad/s), before the tuning.
+HAND_PID: dict[str, float] = {"PID_XY_P": 1.0, "PID_Z_P": 1.5, "PID_VXY_P": 2.0, "PID_VXY_I": 0.6, "PID_VZ_P": 4.0,
+                              "PID_VZ_I": 3.0, "PID_ATT_P": 4.0, "PID_RATE_P": 16.0}
 
 #: LQR baseline (firmware_py.lqr): diagonal weights of a 12-state hover LQR.
 LQR_DEFAULTS: dict[str, tuple[float, float, float, str, str]] = {
@@ -299,7 +312,12 @@ def _table() -> dict[str, Param]:
 #: name -> Param, in a stable order (ADRC channel by channel, then PID, LQR, FC, the estimator).
 PARAMS: dict[str, Param] = _table()
 
-PRESETS = ("tuned", "paper")
+#: The ``hand`` preset: every row as it was set by hand before ``prunefc tune`` derived the defaults
+#: (prunefc/studies/, docs/controller.md "Equal tuning"), kept to compare with.  Only the rows whose
+#: hand value differs from the table default are listed; every other row's hand value is its default.
+HAND: dict[str, float] = {**HAND_PID}
+
+PRESETS = ("tuned", "paper", "hand")
 
 
 def preset(name: str = "tuned") -> dict[str, float]:
@@ -307,7 +325,8 @@ def preset(name: str = "tuned") -> dict[str, float]:
 
     ``paper`` overrides the ADRC rows with Table 3 as printed and keeps the
     tuned value where Table 3 is blank (z has no NLSEF h/c/r, the other
-    channels have no k1/k2).
+    channels have no k1/k2).  ``hand`` is the hand-set table the optimizer started
+    from (:data:`HAND` over the defaults).
     """
     if name not in PRESETS:
         raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
@@ -316,6 +335,8 @@ def preset(name: str = "tuned") -> dict[str, float]:
         for ch, row in PAPER_TABLE3.items():
             for f, v in row.items():
                 values[f"ADRC_{ch}_{f}"] = float(v)
+    elif name == "hand":
+        values.update(HAND)
     return values
 
 

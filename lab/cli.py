@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("lab.reproduce", "rerun the paper's experiments, figures and report"),
     "sweep": ("lab.sweep_cli", "Monte Carlo sweep of scenarios x controllers x seeds on Dask"),
     "tune": ("lab.tune_cli", "tune a controller on training seeds, judge it on held-out seeds"),
+    "study": ("lab.study", "the statistical comparison: conditions x controllers x seeds, 95 % CIs, figures"),
     "bench": ("lab.bench", "host speed figures of every part"),
     "profile": ("lab.profiling", "where a lockstep tick's time goes, per process (py-spy)"),
     "mcu-budget": ("lab.mcu.cli", "cycle budget of the control tick on MCU targets"),

@@ -2,12 +2,14 @@
 
 The study is driven here by recording executors: a known cost surface (so the
 optimizer's progress has an oracle) and, for the end-to-end run, the real
-sweep runner in this process.
+sweep runner in this process.  The committed records of prunefc/studies are the
+oracle of the presets: the table defaults and ``hand`` must be what they say.
 """
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -127,3 +129,57 @@ def test_cli_refuses_a_duration_that_is_not_positive(capsys):
     with pytest.raises(SystemExit) as exc:
         tune_cli.main(["pid", "--duration", "-1"])
     assert exc.value.code == 2 and "must be a finite number > 0" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the recorded studies (prunefc/studies)
+STUDIES = Path(__file__).resolve().parents[2] / "prunefc" / "studies"
+RECORDS = {c: json.loads((STUDIES / f"tuned-{c}.json").read_text()) for c in sorted(tune.SPACES)}
+
+
+def test_the_three_recorded_studies_had_the_same_treatment():
+    keys = ("optimizer", "budget", "scenarios", "train_seeds", "eval_seeds", "duration_s", "objective")
+    first = RECORDS["adrc"]
+    for c, rec in RECORDS.items():
+        assert rec["controller"] == c
+        assert {k: rec[k] for k in keys} == {k: first[k] for k in keys}, c
+        assert rec["train_seeds"][0] >= tune.TRAIN_SEED_BASE and rec["eval_seeds"][1] < tune.TRAIN_SEED_BASE
+        assert len(rec["trials"]) == rec["budget"]["trials"]
+        assert rec["best"]["objective"] == min(t["objective"] for t in rec["trials"])
+        # the record's objective is the one this code computes (same scales, penalties)
+        assert rec["objective"]["scales"] == tune.SCALES and rec["objective"]["penalty"] == tune.PENALTY
+
+
+def _adopted(controller: str) -> bool:
+    """The rule the presets follow: a study's best is adopted only if it beat its start on the held-out seeds
+    (for the ADRC the floors must hold too; its study did not get that far)."""
+    ho = RECORDS[controller]["held_out"]
+    return ho["best"]["objective"] < ho["start"]["objective"]
+
+
+@pytest.mark.parametrize("controller", sorted(tune.SPACES))
+def test_the_presets_follow_each_studys_held_out_verdict(controller):
+    from firmware_py.params import preset
+    rec = RECORDS[controller]
+    tuned, hand = preset("tuned"), preset("hand")
+    start = tune.SPACES[controller].to_params(rec["trials"][0]["point"])
+    best = rec["best"]["params"]
+    assert set(start) == set(best)
+    if _adopted(controller):
+        assert {n: tuned[n] for n in best} == best
+    else:
+        assert {n: tuned[n] for n in start} == pytest.approx(start, rel=1e-12)
+    # hand is where every study started, adopted or not
+    assert {n: hand[n] for n in start} == pytest.approx(start, rel=1e-12)
+
+
+def test_every_parameter_file_is_its_recorded_best():
+    from firmware_py.paramstore import parse_store
+    for controller, rec in RECORDS.items():
+        assert parse_store((STUDIES / f"tuned-{controller}.params").read_bytes()) == rec["best"]["params"]
+
+
+def test_hand_differs_from_tuned_only_where_a_study_was_adopted():
+    from firmware_py.params import preset
+    tuned, hand = preset("tuned"), preset("hand")
+    adopted = {n for c in RECORDS if _adopted(c) for n in RECORDS[c]["best"]["params"]}
+    assert {n for n in tuned if tuned[n] != hand[n]} <= adopted
