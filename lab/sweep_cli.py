@@ -62,9 +62,11 @@ def _positive_int(text: str) -> int:
 def specs_from_args(args: argparse.Namespace) -> list[sweep.RunSpec]:
     """The runs the options ask for; raises ValueError/ScenarioError naming what is wrong."""
     given = list(args.scenario_args) + list(args.scenarios or [])
-    names = list(list_scenarios()) if given == ["all"] else (given or list(DEFAULT_SCENARIOS))
+    # "all" is every scenario a sweep can fly: a mission scenario needs the firmware process
+    names = list(list_scenarios(include_missions=False)) if given == ["all"] else (given or list(DEFAULT_SCENARIOS))
     for n in names:
-        load_scenario(n)            # a bad name fails now, not on a worker
+        # a bad name, or a mission asked of the in-process twin, fails now, not on every worker
+        runner.check_transport(load_scenario(n), args.transport)
     grid = [sweep.parse_assignment(g) for g in args.grid]
     fixed = []
     for f in args.fixed:

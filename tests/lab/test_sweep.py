@@ -158,6 +158,7 @@ def test_cli_writes_rows_and_a_summary(tmp_path):
     (["--scenarios", "no-such-scenario"], "no-such-scenario"),
     (["--set", "noise_scale=1,2"], "one value"),
     (["--grid", "NOT_A_PARAM=1"], "unknown sweep key"),
+    (["pruning-mission"], "runs only through MAVLink"),      # the in-process twin has no mission logic
 ])
 def test_cli_refuses_bad_options_before_running(argv, word, capsys):
     assert sweep_cli.main(argv + ["--workers", "0", "--no-progress"]) == 2
@@ -184,3 +185,12 @@ def test_controllers_are_read_comma_or_space_separated():
     assert sweep_cli.controllers_of(["adrc,pid", "lqr", "pid"]) == ["adrc", "pid", "lqr"]
     with pytest.raises(ValueError, match="unknown controller"):
         sweep_cli.controllers_of(["adrc,mpc"])
+
+
+def test_all_is_every_scenario_a_sweep_can_fly():
+    import argparse
+    from prunefc.scenario import list_scenarios
+    args = argparse.Namespace(scenario_args=["all"], scenarios=None, grid=[], fixed=[], seed_base=0, seeds=1,
+                              controllers=["adrc"], duration=1.0, transport="inprocess")
+    names = {s.scenario for s in sweep_cli.specs_from_args(args)}
+    assert names == set(list_scenarios(include_missions=False)) and "pruning-mission" not in names
