@@ -1,4 +1,5 @@
-"""MAVProxy, unmodified and headless, flies ``prunefc up``: connect, parameters, home, modes, guided, RTL, land.
+"""MAVProxy, unmodified and headless, flies ``prunefc up``: connect, parameters, home, modes, guided, RTL, land,
+and the shipped pruning mission (``wp load``, ``mode AUTO``) with its arm-fold item.
 
 MAVProxy is typed to through its stdin and read from its console, as a person
 at a terminal would use it, against the two processes (``prunefc up --lockstep``:
@@ -15,12 +16,14 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from pathlib import Path
 
 import pytest
 from support.clients import MavProxy, needs_mavproxy
 from support.deadlines import DEADLINE_S
 from support.stack import needs_firmware, running_stack
 
+import prunefc
 from firmware_py import ftp
 from firmware_py.params import PARAMS
 from firmware_py.vehicle import FIRMWARE_PARAMS
@@ -36,6 +39,9 @@ PACE = 2.0
 pytestmark = [pytest.mark.processes, needs_firmware, needs_mavproxy]
 
 N_PARAMS = len(PARAMS) + len(FIRMWARE_PARAMS)
+
+#: the example mission that ships with the project, in the QGC WPL 110 format MAVProxy's `wp load` reads
+MISSION = Path(prunefc.__file__).parent / "missions" / "pruning.waypoints"
 
 
 def _wait_status(mp: MavProxy, message: str, field: str, ok, what: str) -> dict:
@@ -108,8 +114,27 @@ def test_mavproxy_connects_fetches_parameters_changes_modes_and_flies(tmp_path):
         _wait_status(mp, "GLOBAL_POSITION_INT", "relative_alt", lambda mm: mm < 300, "not back on the ground")
         pos = mp.status("LOCAL_POSITION_NED", DEADLINE_S)
         assert math.hypot(float(pos["x"]), float(pos["y"])) < 0.5, pos                  # landed at home
-        console = list(mp.lines)
-        print("\n".join(console))
+        console = list(mp.lines)        # the first flight's console, checked for noise below
+
+        # the shipped pruning mission as a person flies one: `wp load`, arm, `mode AUTO` (ArduCopter's name
+        # for the mission mode); it takes off, flies to the branch, folds arm 1 to 30 deg, holds, comes back, lands
+        assert mp.wait(r"Sent all 7 waypoints", DEADLINE_S, since := mp.send(f"wp load {MISSION}")), mp.tail()
+        assert mp.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", DEADLINE_S, since := mp.send("arm throttle")), mp.tail()
+        assert mp.wait(r"DO_SET_MODE: ACCEPTED", DEADLINE_S, since := mp.send("mode AUTO")), mp.tail()
+        assert mp.wait(r"Mode AUTO", DEADLINE_S, since), mp.tail()
+        assert mp.wait(r"AP: mission started at item 0 of 7", DEADLINE_S, since), mp.tail()
+        assert mp.wait(r"AP: landed, disarmed", 3 * DEADLINE_S, since), mp.tail()
+        assert mp.wait(r"^DISARMED", DEADLINE_S, since), mp.tail()
+        mission_console = list(mp.lines)[len(console):]
+        print("\n".join(list(mp.lines)))
+
+    # the mission flew every item, folded the arm at the branch and said nothing twice
+    assert not [ln for ln in mission_console if "refused" in ln or "skipped" in ln or "not at their targets" in ln
+                or "ERROR" in ln], "\n".join(mission_console)
+    reached = sorted({int(m.seq) for _, m in read_tlog(tlog, {"MISSION_ITEM_REACHED"})})
+    assert reached == list(range(7)), reached
+    folds = [float(m.fold_meas[0]) for _, m in read_tlog(tlog, {"PRUNEFC_DEFORM_STATUS"})]
+    assert max(folds) == pytest.approx(math.radians(30.0), abs=math.radians(1.0)) and abs(folds[-1]) < 0.02
 
     # none of the noise of before
     assert not [ln for ln in console if "fence breach" in ln], "\n".join(console)

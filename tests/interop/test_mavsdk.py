@@ -1,4 +1,5 @@
-"""MAVSDK-Python, unmodified, flies ``prunefc up``: modes by name, arm, takeoff, offboard, land, return to launch.
+"""MAVSDK-Python, unmodified, flies ``prunefc up``: modes by name, arm, takeoff, offboard, land, return to launch,
+and the shipped pruning mission (imported from its .plan by MAVSDK, uploaded, flown in the mission mode).
 
 MAVSDK runs in the test (its wrapper starts the bundled ``mavsdk_server``) and
 listens where the firmware's API link sends (``udpin://``), as it would for PX4
@@ -15,17 +16,22 @@ from __future__ import annotations
 
 import asyncio
 import math
+from pathlib import Path
 
 import pytest
 from support.clients import needs_mavsdk
 from support.deadlines import DEADLINE_S
 from support.stack import needs_firmware, running_stack
 
+import prunefc
 from prunefc.ports import free_port
 
 #: lockstep paced at 2x real time: the clients see a vehicle about as fast as a real one, and the pair spends
 #: its CPU on the flight, not on racing through the minute MAVProxy takes to start and fetch parameters
 PACE = 2.0
+
+#: the example mission that ships with the project, as a QGroundControl .plan
+PLAN = Path(prunefc.__file__).parent / "missions" / "pruning.plan"
 
 pytestmark = [pytest.mark.processes, needs_firmware, needs_mavsdk]
 
@@ -113,14 +119,31 @@ async def _session(port: int, grpc_port: int) -> list[str]:
         await down_and_disarmed()
         pv = await _until(tel.position_velocity_ned(), lambda pv: True, "a position")
         assert math.dist((pv.position.north_m, pv.position.east_m), home) < 1.0
+
+        # flight 3: the shipped pruning mission, as QGroundControl saves it (.plan), through MAVSDK's raw
+        # mission plugin: imported by MAVSDK itself, uploaded, read back, started; its deform item folds arm 1
+        mr = drone.mission_raw
+        plan = await mr.import_qgroundcontrol_mission(str(PLAN))
+        items = plan.mission_items
+        assert [i.command for i in items] == [22, 16, 45400, 19, 45400, 16, 21]
+        await mr.upload_mission(items)
+        back = await mr.download_mission()
+        assert [(i.command, i.param1, i.x, i.y) for i in back] == [(i.command, i.param1, i.x, i.y) for i in items]
+        await _until(tel.landed_state(), lambda s: s == LandedState.ON_GROUND, "on the ground")
+        await act.arm()
+        await mr.start_mission()
+        await mode_is(FlightMode.MISSION)
+        await _until(mr.mission_progress(), lambda p: p.current >= 3, "the hold at the branch, after the fold",
+                     2 * DEADLINE_S)
+        await down_and_disarmed()
         return seen
     finally:
         drone._stop_mavsdk_server()
 
 
-def test_mavsdk_flies_modes_offboard_land_and_return_to_launch(tmp_path):
+def test_mavsdk_flies_modes_offboard_land_return_to_launch_and_a_mission(tmp_path):
     port, grpc_port = free_port(), free_port()
     # lockstep: the plant steps with the firmware, so a loaded host slows the flight but cannot upset it
     with running_stack(tmp_path, lockstep=True, pace=PACE, api_remote=f"127.0.0.1:{port}"):
         seen = asyncio.run(asyncio.wait_for(_session(port, grpc_port), 6 * DEADLINE_S))
-    assert seen == ["POSCTL", "OFFBOARD", "LAND", "POSCTL", "RETURN_TO_LAUNCH"]
+    assert seen == ["POSCTL", "OFFBOARD", "LAND", "POSCTL", "RETURN_TO_LAUNCH", "MISSION"]
