@@ -47,7 +47,7 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
-from prunefc import hilcodec
+from prunefc import hilcodec, rtgc
 from prunefc.airframe import Airframe, load_airframe
 from prunefc.conventions import TABLE_COPTER, TABLE_PX4
 from prunefc.dialect import mavlink
@@ -659,6 +659,7 @@ class Firmware:
         for level, text in self.notices:
             self.statustext(text, level)
         end = None if duration_s is None else self.wall.monotonic() + duration_s
+        rtgc.settle()      # no 10-25 ms full collection of the start-up heap in the middle of a flight
         try:
             if self.config.lockstep:
                 self._run_lockstep(end)

@@ -49,7 +49,7 @@ from typing import Callable
 
 import numpy as np
 
-from prunefc import hilcodec
+from prunefc import hilcodec, rtgc
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
@@ -461,6 +461,7 @@ class HilServer:
             self.bind()
         if not self._started:
             self.start()
+        rtgc.settle()      # no full collection of the start-up heap in the middle of a run (prunefc.rtgc)
         wall0 = self.wall.monotonic()
         self._last_rx = wall0
         try:
