@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SOURCES := pyproject.toml setup.py $(wildcard cext/*.pyx cext/*.pxd cext/src/*.c cext/include/*.h \
-           sim_bridge/*.pyx sim_bridge/*.pxd sim_bridge/csrc/*.c sim_bridge/csrc/*.h prunefc/*.pyx)
+           sim_bridge/*.pyx sim_bridge/*.pxd sim_bridge/csrc/*.c sim_bridge/csrc/*.h prunefc/*.pyx prunefc/*.pxd)
 
 .PHONY: demo test test-all bench mcu-budget reproduce study clean setup
 

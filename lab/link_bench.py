@@ -42,6 +42,19 @@ from .placement import colocate
 
 
 # ---------------------------------------------------------------------------------------- ping-pong
+def _round_trips_per_s(exchange, seconds: float, wall: WallClock) -> float:
+    """``exchange(time_usec)`` (one round trip) per second over ``seconds``, after 200 to warm up."""
+    for k in range(200):
+        exchange(k * 1000)
+    n = 0
+    t0 = wall.perf_counter()
+    while wall.perf_counter() - t0 < seconds:
+        for _ in range(100):
+            exchange((200 + n) * 1000)
+            n += 1
+    return n / (wall.perf_counter() - t0)
+
+
 def _hil_set_client(port: int) -> None:
     """The child: parse the state set with pymavlink, answer with arm + actuator controls, until EOF."""
     from prunefc.dialect import mavlink
@@ -96,15 +109,7 @@ def hil_set_pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
                     if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
                         return
 
-        for k in range(200):                        # warm up
-            exchange(k * 1000)
-        n = 0
-        t0 = wall.perf_counter()
-        while wall.perf_counter() - t0 < seconds:
-            for _ in range(100):
-                exchange((200 + n) * 1000)
-                n += 1
-        rate = n / (wall.perf_counter() - t0)
+        rate = _round_trips_per_s(exchange, seconds, wall)
         conn.close()
         return rate
     finally:
@@ -161,15 +166,7 @@ def pingpong_rate(seconds: float, wall: WallClock = SYSTEM) -> float:
                     if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
                         return
 
-        for k in range(200):                        # warm up
-            exchange(k * 1000)
-        n = 0
-        t0 = wall.perf_counter()
-        while wall.perf_counter() - t0 < seconds:
-            for _ in range(100):
-                exchange((200 + n) * 1000)
-                n += 1
-        return n / (wall.perf_counter() - t0)
+        return _round_trips_per_s(exchange, seconds, wall)
     finally:
         if peer is not None:
             sock.sendto(b"bye", peer)

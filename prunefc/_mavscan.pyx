@@ -14,17 +14,7 @@ from cpython.bytearray cimport PyByteArray_AS_STRING, PyByteArray_GET_SIZE
 from cpython.bytes cimport PyBytes_AS_STRING, PyBytes_FromStringAndSize
 from libc.stdint cimport uint8_t, uint16_t, uint32_t
 from libc.string cimport memchr, memcpy
-
-
-cdef inline uint16_t _crc(const uint8_t *p, Py_ssize_t n, uint16_t crc) noexcept nogil:
-    """MCRF4XX (the X.25 CRC MAVLink uses), continued from ``crc``."""
-    cdef Py_ssize_t k
-    cdef uint8_t tmp
-    for k in range(n):
-        tmp = p[k] ^ <uint8_t>(crc & 0xFF)
-        tmp = tmp ^ <uint8_t>(tmp << 4)
-        crc = (crc >> 8) ^ (<uint16_t>tmp << 8) ^ (<uint16_t>tmp << 3) ^ (tmp >> 4)
-    return crc
+from prunefc._mavcrc cimport crc_x25
 
 
 cdef inline Py_ssize_t _find(const uint8_t *p, Py_ssize_t start, Py_ssize_t n) noexcept nogil:
@@ -69,7 +59,7 @@ cdef class CScanner:
             return None
         unpacker, crc_extra = known
         cdef uint8_t extra = <uint8_t>crc_extra
-        crc = _crc(&extra, 1, _crc(p + i + 1, 9 + plen, 0xFFFF))
+        crc = crc_x25(&extra, 1, crc_x25(p + i + 1, 9 + plen, 0xFFFF))
         if crc != (p[end - 2] | (<uint16_t>p[end - 1] << 8)):
             return None
         if unpacker is None:
@@ -161,7 +151,7 @@ def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, by
     if plen:
         memcpy(o + 10, pl, plen)
     cdef uint8_t extra = (<const uint8_t *>PyBytes_AS_STRING(crc_extra))[0]
-    cdef uint16_t crc = _crc(&extra, 1, _crc(o + 1, 9 + plen, 0xFFFF))
+    cdef uint16_t crc = crc_x25(&extra, 1, crc_x25(o + 1, 9 + plen, 0xFFFF))
     o[10 + plen] = crc & 0xFF
     o[11 + plen] = crc >> 8
     return out

@@ -16,6 +16,7 @@ random states.
 from libc.math cimport sqrt, trunc, isfinite, isinf
 from libc.string cimport memcpy
 from libc.stdint cimport uint8_t, uint16_t, uint32_t, uint64_t, int64_t, int32_t, int16_t
+from prunefc._mavcrc cimport crc_x25
 
 # constants of the encoding, set once by configure() from the Python module's own values
 cdef double HOME_LAT, HOME_LON, HOME_ALT, EARTH_R, COS_LAT, RAD_TO_DEG, K_MG
@@ -55,17 +56,6 @@ def configure_sensors(msgids, crc_extras, little_endian):
     MSGID[SENSOR], MSGID[ENCODERS] = msgids
     CRC_EXTRA[SENSOR], CRC_EXTRA[ENCODERS] = crc_extras
     SENSORS_CONFIGURED = True
-
-
-cdef inline uint16_t _crc(const uint8_t *p, Py_ssize_t n, uint16_t crc) noexcept nogil:
-    """MCRF4XX (the X.25 CRC MAVLink uses), continued from ``crc``."""
-    cdef Py_ssize_t i
-    cdef uint8_t tmp
-    for i in range(n):
-        tmp = p[i] ^ <uint8_t>(crc & 0xFF)
-        tmp = tmp ^ <uint8_t>(tmp << 4)
-        crc = (crc >> 8) ^ (<uint16_t>tmp << 8) ^ (<uint16_t>tmp << 3) ^ (tmp >> 4)
-    return crc
 
 
 cdef inline bint _f(uint8_t *p, int off, double v) noexcept nogil:
@@ -130,8 +120,8 @@ cdef inline int _frame(uint8_t *out, const uint8_t *payload, int size, int which
     out[8] = (msgid >> 8) & 0xFF
     out[9] = (msgid >> 16) & 0xFF
     memcpy(out + 10, payload, plen)
-    cdef uint16_t crc = _crc(out + 1, 9 + plen, 0xFFFF)
-    crc = _crc(&CRC_EXTRA[which], 1, crc)
+    cdef uint16_t crc = crc_x25(out + 1, 9 + plen, 0xFFFF)
+    crc = crc_x25(&CRC_EXTRA[which], 1, crc)
     out[10 + plen] = crc & 0xFF
     out[11 + plen] = crc >> 8
     return 12 + plen
