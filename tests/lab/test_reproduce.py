@@ -99,9 +99,16 @@ def test_unknown_scenario_is_refused(tmp_path, capsys):
 def test_full_reproduce_meets_every_float32_floor(tmp_path):
     assert reproduce.main(["--out", str(tmp_path), "--no-progress", "--transport", "inprocess"]) == 0
     doc = json.loads((tmp_path / "results.json").read_text())
-    assert len(list((tmp_path / "figures").glob("*.png"))) == len(reproduce.FIGURES)
     from lab import runner
+    from prunefc.scenario import load_scenario
+    # in process, the mission scenarios are left out (their logic lives in the firmware process): their
+    # figures and floors belong to the MAVLink reproduce
+    missions = {n for f in reproduce.FIGURES for n in f[1] if load_scenario(n).is_mission}
+    assert missions, "the shipped mission scenario is in the figure list"
+    figures = [f for f in reproduce.FIGURES if not set(f[1]) & missions]
+    assert len(list((tmp_path / "figures").glob("*.png"))) == len(figures)
     f32 = [f for f in doc["floors"] if f["kernels"] == "float32"]
     # on the estimate; the one known miss: the single fold's heading bias (tests/lab/test_runner.py)
     missed = [(f["scenario"], f["metric"]) for f in f32 if not f["passed"]]
-    assert len(f32) == len(runner.FLOORS_ESTIMATED) and missed in ([], [("deform-single-fold", "est_att_rmse_deg")])
+    expected = [fl for fl in runner.FLOORS_ESTIMATED if fl[0] not in missions]
+    assert len(f32) == len(expected) and missed in ([], [("deform-single-fold", "est_att_rmse_deg")])
