@@ -94,7 +94,95 @@ def paper_params():
     return p
 
 
-cdef class AdrcController:
+cdef class _TickIO:
+    """The tick's input and output structs in numpy buffers, as the ADRC and the baselines share them:
+    arming, the measurements in (:meth:`tick`, :meth:`tick_packed`, :meth:`run_trace`), the flags and
+    guard out, and the output views ``rotor_cmd``, ``wrench``, ``wrench_achieved``, ``att_ref``,
+    ``euler`` (overwritten every tick).  A subclass runs its kernel in ``_run``."""
+    cdef pfc_input_t *_in
+    cdef pfc_output_t *_out
+    cdef readonly object input_buffer, output_buffer
+    cdef readonly object rotor_cmd, wrench, wrench_achieved, att_ref, euler
+
+    cdef _init_io(self):
+        self.input_buffer = np.zeros(INPUT_NFLOATS, dtype=np.float32)
+        self.output_buffer = np.zeros(OUTPUT_NFLOATS, dtype=np.float32)
+        cdef float[::1] iv = self.input_buffer
+        cdef float[::1] ov = self.output_buffer
+        self._in = <pfc_input_t *> &iv[0]
+        self._out = <pfc_output_t *> &ov[0]
+        ob = self.output_buffer
+        self.rotor_cmd = ob[0:4]
+        self.wrench = ob[4:8]
+        self.wrench_achieved = ob[8:12]
+        self.att_ref = ob[12:15]
+        self.euler = ob[15:18]
+        self._in.quat[0] = 1.0
+
+    def set_armed(self, bint armed):
+        """Disarmed ticks command speed_min (the ADRC keeps re-seeding its channels, the baselines hold
+        their integrators at zero)."""
+        self._in.armed = 1 if armed else 0
+
+    property armed:
+        def __get__(self):
+            return bool(self._in.armed)
+
+    property flags:
+        def __get__(self):
+            return self._out.flags
+
+    property guard:
+        def __get__(self):
+            return self._out.guard
+
+    cdef uint32_t _run(self):
+        return 0
+
+    # -- the hot path
+    def tick(self, const float[::1] pos, const float[::1] vel, const float[::1] quat,
+             const float[::1] omega, const float[::1] arm_len, const float[::1] fold):
+        """One control tick from float32 measurements; returns the flag bits."""
+        cdef int i
+        cdef pfc_input_t *inp = self._in
+        for i in range(3):
+            inp.pos[i] = pos[i]; inp.vel[i] = vel[i]; inp.omega[i] = omega[i]
+        for i in range(4):
+            inp.quat[i] = quat[i]; inp.arm_len[i] = arm_len[i]; inp.fold[i] = fold[i]
+        return self._run()
+
+    def tick_packed(self, const float[::1] meas):
+        """One tick from a packed float32 vector [pos3, vel3, quat4, omega3, len4, fold4] (21)."""
+        cdef int i
+        cdef float *dst = <float *> self._in
+        for i in range(21):
+            dst[i] = meas[i]
+        return self._run()
+
+    def run_trace(self, const float[:, ::1] meas, const float[:, ::1] sp, const int[::1] mode,
+                  const int[::1] armed, float[:, ::1] rotor_out, unsigned int[::1] flags_out,
+                  float[:, ::1] wrench_out=None):
+        """Replay a whole recorded trace in C, one tick per row (meas rows of 21 as :meth:`tick_packed`,
+        sp rows of 4 taken as given, mode and armed per row); rotor commands and flags out, and
+        optionally the requested wrench per row."""
+        cdef Py_ssize_t k
+        cdef int i
+        cdef float *dst = <float *> self._in
+        for k in range(meas.shape[0]):
+            for i in range(21):
+                dst[i] = meas[k, i]
+            for i in range(4):
+                self._in.sp[i] = sp[k, i]
+            self._in.mode = mode[k]
+            self._in.armed = armed[k]
+            flags_out[k] = self._run()
+            for i in range(4):
+                rotor_out[k, i] = self._out.rotor_cmd[i]
+                if wrench_out is not None:
+                    wrench_out[k, i] = self._out.U[i]
+
+
+cdef class AdrcController(_TickIO):
     """The float32 ADRC control tick over caller-owned, preallocated C structs.
 
     ``tick(pos, vel, quat, omega, arm_len, fold)`` takes contiguous float32
@@ -104,17 +192,14 @@ cdef class AdrcController:
     """
     cdef pfc_params_t *_p
     cdef pfc_state_t *_s
-    cdef pfc_input_t *_in
-    cdef pfc_output_t *_out
     cdef pfc_params_q_t *_pq
     cdef pfc_state_q_t *_sq
     cdef pfc_input_q_t *_inq
     cdef pfc_output_q_t *_outq
     cdef int _fixed
     cdef int _dirty
-    cdef readonly object params, state_buffer, input_buffer, output_buffer
+    cdef readonly object params, state_buffer
     cdef readonly object q_params_buffer, q_state_buffer, q_input_buffer, q_output_buffer
-    cdef readonly object rotor_cmd, wrench, wrench_achieved, att_ref, euler
     cdef readonly object td_v1, td_v2, eso_z1, eso_z2, eso_z3, u_applied
 
     def __init__(self, params=None, kernels="float32"):
@@ -125,16 +210,11 @@ cdef class AdrcController:
             raise ValueError(f"params must have {PFC_PARAMS_NFIELDS} entries")
         # float32 words so that the struct is 4-byte aligned (numpy aligns to 16)
         self.state_buffer = np.zeros((STATE_SIZE + 3) // 4, dtype=np.float32)
-        self.input_buffer = np.zeros(INPUT_NFLOATS, dtype=np.float32)
-        self.output_buffer = np.zeros(OUTPUT_NFLOATS, dtype=np.float32)
+        self._init_io()
         cdef float[::1] pv = self.params
         cdef float[::1] sv = self.state_buffer
-        cdef float[::1] iv = self.input_buffer
-        cdef float[::1] ov = self.output_buffer
         self._p = <pfc_params_t *> &pv[0]
         self._s = <pfc_state_t *> &sv[0]
-        self._in = <pfc_input_t *> &iv[0]
-        self._out = <pfc_output_t *> &ov[0]
         self.q_params_buffer = np.zeros((sizeof(pfc_params_q_t) + 3) // 4, dtype=np.int32)
         self.q_state_buffer = np.zeros((pfc_state_q_size() + 3) // 4, dtype=np.int32)
         self.q_input_buffer = np.zeros((sizeof(pfc_input_q_t) + 3) // 4, dtype=np.int32)
@@ -151,12 +231,6 @@ cdef class AdrcController:
             raise ValueError(f"kernels must be one of {KERNELS}")
         self._fixed = kernels == "fixed"
         self._dirty = 1
-        ob = self.output_buffer
-        self.rotor_cmd = ob[0:4]
-        self.wrench = ob[4:8]
-        self.wrench_achieved = ob[8:12]
-        self.att_ref = ob[12:15]
-        self.euler = ob[15:18]
         sb = self.state_buffer
         self.td_v1 = sb[0:12:2]
         self.td_v2 = sb[1:12:2]
@@ -164,7 +238,6 @@ cdef class AdrcController:
         self.eso_z2 = sb[13:30:3]
         self.eso_z3 = sb[14:30:3]
         self.u_applied = sb[30:36]
-        self._in.quat[0] = 1.0
         self.reset()
 
     def reset(self):
@@ -228,34 +301,6 @@ cdef class AdrcController:
         self._in.mode = PFC_MODE_ATTITUDE
         self._in.sp[0] = roll; self._in.sp[1] = pitch; self._in.sp[2] = yaw; self._in.sp[3] = thrust_n
 
-    def set_armed(self, bint armed):
-        """Disarmed ticks command speed_min and keep re-seeding the channels."""
-        self._in.armed = 1 if armed else 0
-
-    property armed:
-        def __get__(self):
-            return bool(self._in.armed)
-
-    property flags:
-        def __get__(self):
-            return self._out.flags
-
-    property guard:
-        def __get__(self):
-            return self._out.guard
-
-    # -- the hot path
-    def tick(self, const float[::1] pos, const float[::1] vel, const float[::1] quat,
-             const float[::1] omega, const float[::1] arm_len, const float[::1] fold):
-        """One control tick from float32 measurements; returns the flag bits."""
-        cdef int i
-        cdef pfc_input_t *inp = self._in
-        for i in range(3):
-            inp.pos[i] = pos[i]; inp.vel[i] = vel[i]; inp.omega[i] = omega[i]
-        for i in range(4):
-            inp.quat[i] = quat[i]; inp.arm_len[i] = arm_len[i]; inp.fold[i] = fold[i]
-        return self._run()
-
     cdef uint32_t _run(self):
         if not self._fixed:
             return pfc_tick(self._s, self._p, self._in, self._out)
@@ -265,14 +310,6 @@ cdef class AdrcController:
         pfc_tick_q(self._sq, self._pq, self._inq, self._outq)
         pfc_output_from_q(self._outq, self._out)
         return self._out.flags
-
-    def tick_packed(self, const float[::1] meas):
-        """One tick from a packed float32 vector [pos3, vel3, quat4, omega3, len4, fold4] (21)."""
-        cdef int i
-        cdef float *dst = <float *> self._in
-        for i in range(21):
-            dst[i] = meas[i]
-        return self._run()
 
     def eso_state(self):
         """Copies of (z1[6], z2[6], z3[6], u[6]): ESO estimates and applied virtual controls,
@@ -300,24 +337,6 @@ cdef class AdrcController:
             v[0, i] = self._sq.td[i].v1 * sc
             v[1, i] = self._sq.td[i].v2 * sc
         return v[0], v[1]
-
-    def run_trace(self, const float[:, ::1] meas, const float[:, ::1] sp, const int[::1] mode,
-                  const int[::1] armed, float[:, ::1] rotor_out, unsigned int[::1] flags_out):
-        """Replay a whole recorded trace in C, one tick per row (meas rows of 21 as
-        :meth:`tick_packed`, sp rows of 4, mode and armed per row); rotor commands and flags out."""
-        cdef Py_ssize_t k
-        cdef int i
-        cdef float *dst = <float *> self._in
-        for k in range(meas.shape[0]):
-            for i in range(21):
-                dst[i] = meas[k, i]
-            for i in range(4):
-                self._in.sp[i] = sp[k, i]
-            self._in.mode = mode[k]
-            self._in.armed = armed[k]
-            flags_out[k] = self._run()
-            for i in range(4):
-                rotor_out[k, i] = self._out.rotor_cmd[i]
 
 
 #: Alias used by the controller: one tick object.
@@ -649,31 +668,15 @@ def _model_words(model):
     return np.array([m[f] for f in BASE_MODEL_FIELDS], dtype=np.float32)
 
 
-cdef class _BaselineKernel:
-    """What both baseline kernels share: the ADRC tick's input and output structs in numpy
-    buffers, setpoints, arming, and the output views (``rotor_cmd``, ``wrench``,
-    ``wrench_achieved``, ``att_ref``, ``euler``: overwritten every tick)."""
-    cdef pfc_input_t *_in
-    cdef pfc_output_t *_out
-    cdef readonly object params, state_buffer, input_buffer, output_buffer
-    cdef readonly object rotor_cmd, wrench, wrench_achieved, att_ref, euler
+cdef class _BaselineKernel(_TickIO):
+    """What both baseline kernels share beyond the tick's structs (:class:`_TickIO`): their parameter
+    and state buffers, the model, and setpoints with the yaw wrapped once, when it is set."""
+    cdef readonly object params, state_buffer
 
     def _init_buffers(self, int nparams, int state_size):
         self.params = np.zeros(nparams, dtype=np.float32)
         self.state_buffer = np.zeros((state_size + 3) // 4, dtype=np.float32)
-        self.input_buffer = np.zeros(INPUT_NFLOATS, dtype=np.float32)
-        self.output_buffer = np.zeros(OUTPUT_NFLOATS, dtype=np.float32)
-        cdef float[::1] iv = self.input_buffer
-        cdef float[::1] ov = self.output_buffer
-        self._in = <pfc_input_t *> &iv[0]
-        self._out = <pfc_output_t *> &ov[0]
-        ob = self.output_buffer
-        self.rotor_cmd = ob[0:4]
-        self.wrench = ob[4:8]
-        self.wrench_achieved = ob[8:12]
-        self.att_ref = ob[12:15]
-        self.euler = ob[15:18]
-        self._in.quat[0] = 1.0
+        self._init_io()
 
     def set_model(self, model):
         """The model (mapping of BASE_MODEL_FIELDS, or ``inertia`` for ixx/iyy/izz): mass, inertia,
@@ -693,65 +696,6 @@ cdef class _BaselineKernel:
         """Attitude mode: Euler references (rad; yaw wrapped to [-pi, pi)) and total thrust (N)."""
         self._in.mode = PFC_MODE_ATTITUDE
         self._in.sp[0] = roll; self._in.sp[1] = pitch; self._in.sp[2] = _wrap_pi(yaw); self._in.sp[3] = thrust_n
-
-    def set_armed(self, bint armed):
-        """Disarmed ticks command speed_min and hold the integrators at zero."""
-        self._in.armed = 1 if armed else 0
-
-    property armed:
-        def __get__(self):
-            return bool(self._in.armed)
-
-    property flags:
-        def __get__(self):
-            return self._out.flags
-
-    property guard:
-        def __get__(self):
-            return self._out.guard
-
-    cdef uint32_t _run(self):
-        return 0
-
-    def tick(self, const float[::1] pos, const float[::1] vel, const float[::1] quat,
-             const float[::1] omega, const float[::1] arm_len, const float[::1] fold):
-        """One control tick from float32 measurements (as ``AdrcController.tick``); returns the flag bits."""
-        cdef int i
-        cdef pfc_input_t *inp = self._in
-        for i in range(3):
-            inp.pos[i] = pos[i]; inp.vel[i] = vel[i]; inp.omega[i] = omega[i]
-        for i in range(4):
-            inp.quat[i] = quat[i]; inp.arm_len[i] = arm_len[i]; inp.fold[i] = fold[i]
-        return self._run()
-
-    def tick_packed(self, const float[::1] meas):
-        """One tick from a packed float32 vector [pos3, vel3, quat4, omega3, len4, fold4] (21)."""
-        cdef int i
-        cdef float *dst = <float *> self._in
-        for i in range(21):
-            dst[i] = meas[i]
-        return self._run()
-
-    def run_trace(self, const float[:, ::1] meas, const float[:, ::1] sp, const int[::1] mode,
-                  const int[::1] armed, float[:, ::1] rotor_out, unsigned int[::1] flags_out,
-                  float[:, ::1] wrench_out=None):
-        """Replay a recorded trace in C, one tick per row, as ``AdrcController.run_trace``
-        (setpoints taken as given: yaw within [-pi, pi)); optionally the requested wrench per row."""
-        cdef Py_ssize_t k
-        cdef int i
-        cdef float *dst = <float *> self._in
-        for k in range(meas.shape[0]):
-            for i in range(21):
-                dst[i] = meas[k, i]
-            for i in range(4):
-                self._in.sp[i] = sp[k, i]
-            self._in.mode = mode[k]
-            self._in.armed = armed[k]
-            flags_out[k] = self._run()
-            for i in range(4):
-                rotor_out[k, i] = self._out.rotor_cmd[i]
-                if wrench_out is not None:
-                    wrench_out[k, i] = self._out.U[i]
 
 
 cdef class PidKernel(_BaselineKernel):
