@@ -1,9 +1,9 @@
 """The per-tick rotor codec of :mod:`prunefc.hilcodec` in C: the same values, bit for bit.
 
-``rotor_controls`` / ``rotor_commands`` there are the definitions (plain Python floats);
+``encode_rotor_controls`` / ``decode_rotor_controls`` there (numpy) are the definitions;
 these do the same operations in the same order in double precision (division, then
 numpy's clip as ``max`` then ``min``: NaN passes, -0.0 stays -0.0; the float32 rounding
-a C ``(float)`` cast, as ``struct`` and numpy do). ``tests/prunefc/test_hilcodec.py``
+a C ``(float)`` cast, as numpy's) and return plain floats. ``tests/prunefc/test_hilcodec.py``
 compares both with the numpy reference functions on edge cases.
 """
 from libc.math cimport isfinite

@@ -6,16 +6,9 @@ float32 rounding the MAVLink path sees and the two give the same trajectory.
 """
 from __future__ import annotations
 
-import math
-import struct
-
 import numpy as np
 
 F32 = np.float32
-
-_F4 = struct.Struct("<4f")
-_IDLE12 = (0.0,) * 12
-_INF = math.inf
 
 
 def measurement_from_plant(position_ned, velocity_ned, quaternion, omega_body, arm_lengths, fold_angles):
@@ -34,31 +27,6 @@ def encode_rotor_controls(rotor_speed_cmd, speed_max: float) -> np.ndarray:
     controls = np.zeros(16, dtype=F32)
     controls[:4] = np.clip(np.asarray(rotor_speed_cmd, dtype=np.float64) / speed_max, 0.0, 1.0).astype(F32)
     return controls
-
-
-def rotor_controls_python(rotor_speed_cmd, speed_max: float) -> list[float]:
-    """:func:`encode_rotor_controls` in plain floats: the per-tick path of the firmware and the loop.
-
-    The same 16 values bit for bit (tests/prunefc/test_hilcodec.py compares them on
-    edge cases): each command divided in float64, clipped with ``max`` then ``min``
-    as numpy's clip does (NaN passes, -0.0 stays -0.0), rounded to float32 by
-    ``struct`` (a C ``(float)`` cast, as numpy's).  Four numpy calls on a 4-vector
-    cost several times the control law they encode.  :func:`rotor_controls` is the C
-    version when built (prunefc/_hilcodec.pyx), the same values.
-    """
-    a, b, c, d = rotor_speed_cmd.tolist() if isinstance(rotor_speed_cmd, np.ndarray) else rotor_speed_cmd
-    return [*_F4.unpack(_F4.pack(min(max(a / speed_max, 0.0), 1.0), min(max(b / speed_max, 0.0), 1.0),
-                                 min(max(c / speed_max, 0.0), 1.0), min(max(d / speed_max, 0.0), 1.0))),
-            *_IDLE12]
-
-
-def rotor_commands_python(controls, speed_max: float) -> list[float]:
-    """:func:`decode_rotor_controls` on the four float32-exact rotor controls, in plain floats.
-
-    Same values, bit for bit: non-finite -> 0, else clipped to [0, 1] (``max`` then
-    ``min``, as numpy's clip), times ``speed_max``.
-    """
-    return [min(max(c, 0.0), 1.0) * speed_max if -_INF < c < _INF else 0.0 for c in controls[:4]]
 
 
 def decode_rotor_controls(controls, speed_max: float) -> np.ndarray:
@@ -84,8 +52,15 @@ def arm_commands(lengths, folds):
 
 
 try:
-    # the per-tick pair in C (the same values; the Python above is their definition)
+    # the per-tick pair in C: encode_rotor_controls and decode_rotor_controls' values, in plain floats
+    # (tests/prunefc/test_hilcodec.py compares them bit for bit); four numpy calls on a 4-vector cost
+    # several times the control law they encode
     from ._hilcodec import rotor_commands, rotor_controls
-except ImportError:  # pragma: no cover - not built
-    rotor_controls = rotor_controls_python
-    rotor_commands = rotor_commands_python
+except ImportError:  # pragma: no cover - not built: the numpy definitions themselves
+    def rotor_controls(rotor_speed_cmd, speed_max: float) -> list[float]:
+        """The 16 controls of :func:`encode_rotor_controls` as plain floats."""
+        return encode_rotor_controls(rotor_speed_cmd, speed_max).tolist()
+
+    def rotor_commands(controls, speed_max: float) -> list[float]:
+        """The rotor commands of :func:`decode_rotor_controls` as plain floats."""
+        return decode_rotor_controls(controls, speed_max).tolist()

@@ -22,34 +22,28 @@ def _cases() -> list[list[float]]:
     return [[a, b, a, b] for a in EDGE for b in EDGE] + rng.normal(0.5, 1.0, (500, 4)).tolist()
 
 
-ENCODERS = [hilcodec.rotor_controls_python, hilcodec.rotor_controls]      # the definition, the per-tick one (C)
-DECODERS = [hilcodec.rotor_commands_python, hilcodec.rotor_commands]
-
-
-@pytest.mark.parametrize("encode", ENCODERS)
-def test_rotor_controls_equal_the_numpy_encoding_bit_for_bit(encode):
+def test_rotor_controls_equal_the_numpy_encoding_bit_for_bit():
     """Commands in rad/s (as the C kernels give them, float32, and as float64) -> the same 16 wire values."""
     for c in _cases():
         for dtype in (np.float32, np.float64):
             cmd = np.asarray(np.asarray(c) * AF.speed_max, dtype=dtype)
-            got = encode(cmd, AF.speed_max)
+            got = hilcodec.rotor_controls(cmd, AF.speed_max)
             want = hilcodec.encode_rotor_controls(cmd, AF.speed_max)
             assert len(got) == 16
             assert np.array_equal(np.asarray(got, np.float32).view(np.int32), want.view(np.int32)), c
 
 
-@pytest.mark.parametrize("decode", DECODERS)
-def test_rotor_commands_equal_the_numpy_decoding_bit_for_bit(decode):
+def test_rotor_commands_equal_the_numpy_decoding_bit_for_bit():
     for c in _cases():
         c32 = np.asarray(c, dtype=np.float32).tolist()          # what a float32 field unpacks to
-        got = decode(c32 + [0.0] * 12, AF.speed_max)
+        got = hilcodec.rotor_commands(c32 + [0.0] * 12, AF.speed_max)
         want = hilcodec.decode_rotor_controls(c32 + [0.0] * 12, AF.speed_max)
         assert np.array_equal(_bits(got), _bits(want)), c32
 
 
 def test_the_per_tick_codec_is_the_c_one_when_built():
     pytest.importorskip("prunefc._hilcodec")
-    assert hilcodec.rotor_controls is not hilcodec.rotor_controls_python
+    assert hilcodec.rotor_controls.__module__ == hilcodec.rotor_commands.__module__ == "prunefc._hilcodec"
 
 
 def test_arm_commands_of_float32_outputs_are_their_float64_values():
