@@ -716,10 +716,13 @@ class Firmware:
         except (OSError, ValueError):
             self._poller = None
             return []
-        polled = self._polled
-        if any(ev & select.POLLNVAL for _, ev in events):
-            self._poller = None              # a socket closed under us: register afresh next pass
-        return [polled[fd] for fd, ev in events if fd in polled and not ev & select.POLLNVAL]
+        readable = []
+        for fd, ev in events:
+            if ev & select.POLLNVAL:
+                self._poller = None          # a socket closed under us: register afresh next pass
+            elif fd in self._polled:
+                readable.append(self._polled[fd])
+        return readable
 
     def _handle_input(self, readable: list) -> None:
         """Serve the readable links, act on the plant's messages, then send a queued parameter burst."""
