@@ -1,6 +1,6 @@
 """Build the Cython layers of prunefc.
 
-Every ``*.pyx`` under ``cext/``, ``sim_bridge/`` and ``prunefc/`` is compiled; each one names
+Every ``*.pyx`` under ``cext/``, ``sim_bridge/``, ``prunefc/`` and ``firmware_py/`` is compiled; each one names
 its own C sources with a ``# distutils: sources = ...`` header, so adding a
 module never needs an edit here.  The C is compiled with ``-ffp-contract=off``
 so that the host build and the Cortex-M4F build round identically (see
@@ -24,7 +24,8 @@ extensions = [
         extra_compile_args=C_FLAGS,
         define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
     )
-    for path in sorted(glob("cext/*.pyx") + glob("sim_bridge/*.pyx") + glob("prunefc/*.pyx"))
+    for path in sorted(glob("cext/*.pyx") + glob("sim_bridge/*.pyx") + glob("prunefc/*.pyx")
+                       + glob("firmware_py/*.pyx"))
     # PRUNEFC_BUILD_ONLY=cext builds only matching modules (developers rebuilding one part)
     if os.environ.get("PRUNEFC_BUILD_ONLY", "") in path
 ]

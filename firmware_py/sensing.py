@@ -48,6 +48,11 @@ class SensorInput:
     ``updated`` says which readings are new since the estimator last ran;
     :meth:`consumed` clears it.  A tick is complete when the ``HIL_SENSOR``
     and ``PRUNEFC_HIL_ENCODERS`` of one time have both arrived.
+
+    This class is the definition of the drivers.  ``firmware_py._cdrivers.CSensorInput``
+    is its C twin (the same surface, the same float32 numbers, plus ``imu_tick`` for
+    the in-process loop), tested frame by frame against it
+    (tests/firmware_py/test_cdrivers.py); :func:`make_sensor_input` picks it when built.
     """
 
     def __init__(self) -> None:
@@ -161,3 +166,13 @@ class SensorInput:
     def consumed(self) -> None:
         """The estimator has used the new readings."""
         self.updated = 0
+
+
+def make_sensor_input() -> "SensorInput":
+    """The drivers to run: the C twin ``firmware_py._cdrivers.CSensorInput`` when it is built and
+    imports, else :class:`SensorInput` (both give the same numbers; the C one costs less a tick)."""
+    try:
+        from ._cdrivers import CSensorInput
+    except ImportError:
+        return SensorInput()
+    return CSensorInput()
