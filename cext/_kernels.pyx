@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 cimport numpy as cnp
+from libc.math cimport isfinite
 from libc.stdint cimport uint32_t, uint64_t
 
 from cext.pfc cimport (
@@ -832,3 +833,124 @@ cdef class LqrKernel(_BaselineKernel):
 
     cdef uint32_t _run(self):
         return pfc_lqr_tick(self._s, self._p, self._in, self._out)
+
+
+# ---------------------------------------------------------------- the control task's body in one place
+cdef inline double _clip01(double x) noexcept nogil:
+    # numpy's clip(x, 0, 1) as prunefc.hilcodec uses it: NaN passes, -0.0 stays -0.0
+    if 0.0 > x:
+        x = 0.0
+    if 1.0 < x:
+        x = 1.0
+    return x
+
+
+cdef class FlightTick:
+    """One control tick on sensors as an MCU's control task runs it: the estimator's step, its estimate
+    as the controller's measurement, the control tick and the actuator outputs, over the two kernels'
+    own structs, in two calls with no Python objects in between.
+
+    ``FlightTick(estimator, controller, speed_max, nav, enc_lengths, enc_folds)``: an :class:`Estimator`
+    whose input struct the sensor drivers fill, an :class:`AdrcController`, :class:`PidKernel` or
+    :class:`LqrKernel` (exactly those: a subclass may add to its tick), the rotors' top speed (rad/s),
+    and three float32 buffers: ``nav`` (13 or 21 words: the estimate's pos, vel, quat, omega are written
+    there, and with 21 the encoders' readings after them, as the firmware's measured vector lays them out)
+    and the arm encoders' readings (4 each, as the drivers last wrote them).
+
+    :meth:`estimate` is what the firmware does before its vehicle logic, :meth:`control` what it does
+    after it; the two are the values of ``Estimator.step`` and ``_TickIO.tick`` on the same inputs.
+    The outputs: ``controls`` (float32, 16), ``prunefc.hilcodec.encode_rotor_controls`` of the tick's
+    rotor commands, and ``speeds`` (float64, 4) their ``decode_rotor_controls`` (what the plant applies
+    when it is in the same process).
+    """
+    cdef Estimator est
+    cdef _TickIO ctl
+    cdef double speed_max
+    cdef float *nav
+    cdef bint nav_arms
+    cdef const float *enc_len
+    cdef const float *enc_fold
+    cdef float *ctrl
+    cdef double *spd
+    cdef readonly object nav_buffer, enc_lengths, enc_folds, controls, speeds
+    cdef readonly bint healthy
+
+    def __init__(self, Estimator estimator, _TickIO controller, double speed_max, nav, enc_lengths, enc_folds):
+        if type(controller) not in (AdrcController, PidKernel, LqrKernel) or type(estimator) is not Estimator:
+            raise TypeError("FlightTick runs the plain kernels only (a subclass may add to their ticks)")
+        if not speed_max > 0.0:
+            raise ValueError("speed_max must be positive")
+        cdef float[::1] nv = nav
+        cdef float[::1] lv = enc_lengths
+        cdef float[::1] fv = enc_folds
+        if nv.shape[0] not in (13, 21) or lv.shape[0] != 4 or fv.shape[0] != 4:
+            raise ValueError("nav needs 13 or 21 float32 words, the encoders 4 each")
+        self.nav_arms = nv.shape[0] == 21
+        self.est, self.ctl, self.speed_max = estimator, controller, speed_max
+        self.nav_buffer, self.enc_lengths, self.enc_folds = nav, enc_lengths, enc_folds
+        self.nav = &nv[0]
+        self.enc_len = &lv[0]
+        self.enc_fold = &fv[0]
+        self.controls = np.zeros(16, dtype=np.float32)
+        self.speeds = np.zeros(4, dtype=np.float64)
+        cdef float[::1] cv = self.controls
+        cdef double[::1] sv = self.speeds
+        self.ctrl = &cv[0]
+        self.spd = &sv[0]
+        self.healthy = False
+
+    property estimator:
+        def __get__(self):
+            return self.est
+
+    property controller:
+        def __get__(self):
+            return self.ctl
+
+    def estimate(self, uint64_t time_usec, uint32_t updated):
+        """The estimator's step on its input struct (``updated``: the drivers' bits); the estimate and the
+        encoders' readings into ``nav`` and the controller's input. Returns [pos3, vel3, quat4] as floats
+        (the vehicle logic's view of the state); ``healthy`` says whether the estimate is a basis for
+        control."""
+        cdef Estimator e = self.est
+        cdef pfc_input_t *inp = self.ctl._in
+        cdef int i
+        cdef float *src = <float *> e._out
+        cdef float *dst = <float *> inp     # pfc_input_t starts with pos, vel, quat, omega too
+        e._in.updated = updated
+        cdef uint32_t status = pfc_est_step(e._s, e._p, time_usec, e._in, e._out)
+        for i in range(13):
+            self.nav[i] = src[i]
+            dst[i] = src[i]
+        for i in range(4):
+            inp.arm_len[i] = self.enc_len[i]
+            inp.fold[i] = self.enc_fold[i]
+        if self.nav_arms:
+            for i in range(4):
+                self.nav[13 + i] = self.enc_len[i]
+                self.nav[17 + i] = self.enc_fold[i]
+        self.healthy = e._s.initialised != 0 and not (status & PFC_EST_DIVERGED)
+        return [<double>src[0], <double>src[1], <double>src[2], <double>src[3], <double>src[4],
+                <double>src[5], <double>src[6], <double>src[7], <double>src[8], <double>src[9]]
+
+    def control(self):
+        """The control tick on what :meth:`estimate` gave it (and the setpoint, mode and arming set since);
+        the actuator outputs into ``controls`` and ``speeds``. Returns the tick's flag bits."""
+        cdef uint32_t flags = self.ctl._run()
+        self._encode()
+        return flags
+
+    def encode(self):
+        """The actuator outputs of the controller's output struct as it is (what :meth:`control` does after
+        its tick), into ``controls`` and ``speeds``."""
+        self._encode()
+
+    cdef void _encode(self) noexcept:
+        cdef const float *cmd = self.ctl._out.rotor_cmd
+        cdef int i
+        cdef double u
+        for i in range(4):
+            # prunefc.hilcodec: encode_rotor_controls, then decode_rotor_controls of the float32 value
+            self.ctrl[i] = <float>_clip01(cmd[i] / self.speed_max)
+            u = self.ctrl[i]
+            self.spd[i] = _clip01(u) * self.speed_max if isfinite(u) else 0.0

@@ -51,6 +51,7 @@ from prunefc import hilcodec, rtgc
 from prunefc.airframe import Airframe, load_airframe
 from prunefc.conventions import TABLE_COPTER, TABLE_PX4
 from prunefc.dialect import mavlink
+from prunefc.mavwire import payload_of
 from prunefc.tlog import LOCKSTEP_EPOCH_USEC, TlogWriter
 from prunefc.wallclock import SYSTEM, WallClock
 
@@ -61,11 +62,13 @@ from .links import MUTE_PLANT_S, GcsLink, HilLink, SigningTimestampStore
 from .notices import RepeatLimiter
 from .paramstore import ParamStore
 from .scheduler import Scheduler
-from .sensing import SensorInput
+from .sensing import make_sensor_input
 from .status import MEASURED_LAYOUT, FirmwareStatus, measured_views, new_measured
 from .telemetry import Telemetry
 
 _m = mavlink()
+_HIL_DISARMED = _m.MAV_MODE_FLAG_HIL_ENABLED
+_HIL_ARMED = _m.MAV_MODE_FLAG_HIL_ENABLED | _m.MAV_MODE_FLAG_SAFETY_ARMED
 
 MSG_HIL_STATE_QUATERNION = _m.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 MSG_PRUNEFC_HIL_STATE = _m.MAVLINK_MSG_ID_PRUNEFC_HIL_STATE
@@ -130,7 +133,7 @@ class MeasuredState:
         self.navigation = self.vector[0:13]      # pos, vel, quat, omega: the estimator output's order
         self.t_quat = -1
         self.t_state = -1
-        self.sensors = SensorInput()
+        self.sensors = make_sensor_input()
         self.time_usec = -1        # time of the last complete state
         self.ticked_usec = -1      # time of the last state a control tick used
         self.valid = False
@@ -182,6 +185,8 @@ class Firmware:
         self.state = MeasuredState()
         if self._on_sensors:      # the drivers write into the estimator's own input struct: no copy a tick
             self.state.sensors.bind(core.estimator.sens)
+            # and the control task's body runs in C where the kernels allow (FlightCore.bind_flight_tick)
+            core.bind_flight_tick(self.state.vector, self.state.sensors.enc_lengths, self.state.sensors.enc_folds)
         self.clock = HilClock() if config.lockstep else MonotonicClock(wall)
         self.scheduler = Scheduler(wall)
         #: what the firmware reports, overwritten in place by the publishers below; telemetry reads only this
@@ -327,8 +332,16 @@ class Firmware:
     # --- outputs -------------------------------------------------------------------------------------
     def broadcast(self, msg) -> None:
         """Send ``msg`` on every GCS link (as each link speaks it: :meth:`for_link`)."""
+        payload = None
         for link in self.gcs_links:
-            link.send(self.for_link(link, msg))
+            m = self.for_link(link, msg)
+            if m is msg and not link.signed:
+                # the same fields on every unsigned link: packed once, framed with each link's sequence
+                if payload is None:
+                    payload = payload_of(msg)
+                link.send(msg, payload)
+            else:
+                link.send(m)
 
     def for_link(self, link: GcsLink, msg):
         """``msg`` as ``link`` speaks it: a HEARTBEAT's mode in the link's custom-mode convention."""
@@ -469,6 +482,9 @@ class Firmware:
             return   # real time: a state this old is no basis for a command (the plant stops the motors)
         t = s.time_usec
         s.ticked_usec = t
+        if self._on_sensors and self.core.flight_tick is not None:
+            self._control_step_c(now_us, t)
+            return
         if self._on_sensors:
             sens = s.sensors
             est = self.core.estimate(t, sens)
@@ -484,28 +500,69 @@ class Firmware:
         # the vehicle logic runs on firmware time (the core's filters on the plant's own time stamps)
         veh.observe(now_us, pos, vel, quat, arms, folds)
         if not veh.state_finite:
-            if not self._nonfinite_reported:
-                self._nonfinite_reported = True
-                what = "state estimate" if self._on_sensors else "plant state"
-                self.statustext(f"{what} not finite: not fed to the controller", SEV_ERROR)
-            out = self._last_out
-            if out is None:
-                return
-            if not veh.armed:
-                # disarmed by the failsafe: rotors stop, arms keep their commands
-                out.rotor_speed_cmd[:] = 0.0
-        else:
-            self._nonfinite_reported = False
-            out = self.core.tick(t, pos, vel, quat, omega, arms, folds)
-            self._last_out = out
-        controls = hilcodec.rotor_controls(out.rotor_speed_cmd, self._speed_max)
-        mode = _m.MAV_MODE_FLAG_HIL_ENABLED | (_m.MAV_MODE_FLAG_SAFETY_ARMED if veh.armed else 0)
-        hil = self.hil
-        frames = (hil.encode_arm_controls(t, out.arm_length_cmd.tolist(), out.fold_cmd.tolist())
-                  + hil.encode_actuator_controls(t, controls, mode, self._controls_flags))
+            self._nonfinite_tick()
+            return
+        self._nonfinite_reported = False
+        out = self.core.tick(t, pos, vel, quat, omega, arms, folds)
+        self._last_out = out
+        self._queue_actuators(t, out, hilcodec.rotor_controls(out.rotor_speed_cmd, self._speed_max))
+
+    def _control_step_c(self, now_us: int, t: int) -> None:
+        """:meth:`_control_step` on the sensors through the core's C body (``FlightCore.flight_tick``, called
+        here as ``fast_estimate`` and ``fast_tick`` do, one Python call less each): the same estimate,
+        vehicle logic, control tick and frames, without the Python between the kernels."""
+        core, veh, s = self.core, self.vehicle, self.state
+        ft = core.flight_tick
+        sens = s.sensors
+        vals = ft.estimate(t, sens.updated)      # the estimate is in the measured vector now
+        sens.updated = 0
+        if not ft.healthy or self._est_failed:
+            self._check_estimator(core.estimator)
+        veh.observe_flat(now_us, vals, s.arms, s.folds)
+        if not veh.state_finite:
+            self._nonfinite_tick()
+            return
+        self._nonfinite_reported = False
+        out = core.out
+        out.flags = ft.control()
+        self._last_out = out
+        self._pending_tx = self.hil.actuator_frames_bound(t, out.arm_length_cmd, out.fold_cmd, ft.controls,
+                                                          self._hil_mode(), self._controls_flags)
+        if veh.events or veh.mission_reached or veh.mission_current_changed or veh.home_changes != self._home_reported:
+            self._vehicle_news()
+
+    def _hil_mode(self) -> int:
+        """HIL_ACTUATOR_CONTROLS.mode: HIL enabled, and armed when the vehicle is."""
+        return _HIL_ARMED if self.vehicle.armed else _HIL_DISARMED
+
+    def _nonfinite_tick(self) -> bool:
+        """A tick whose state is not finite: said once; the last command is sent again (rotors stopped if
+        the failsafe disarmed). Returns False when there is no command to send yet."""
+        if not self._nonfinite_reported:
+            self._nonfinite_reported = True
+            what = "state estimate" if self._on_sensors else "plant state"
+            self.statustext(f"{what} not finite: not fed to the controller", SEV_ERROR)
+        out = self._last_out
+        if out is None:
+            return False
+        if not self.vehicle.armed:
+            # disarmed by the failsafe: rotors stop, arms keep their commands
+            out.rotor_speed_cmd[:] = 0.0
+        self._queue_actuators(self.state.time_usec, out, hilcodec.rotor_controls(out.rotor_speed_cmd,
+                                                                                 self._speed_max))
+        return True
+
+    def _queue_actuators(self, t: int, out, controls) -> None:
+        """The tick's two actuator frames for the HIL link, and the vehicle's news for the ground stations."""
         # sent by _flush_hil_tx right after this task: the socket write (and the plant it wakes up)
         # is the link's time, not the control law's
-        self._pending_tx = frames
+        self._pending_tx = self.hil.actuator_frames(t, out.arm_length_cmd, out.fold_cmd, controls, self._hil_mode(),
+                                                    self._controls_flags)
+        self._vehicle_news()
+
+    def _vehicle_news(self) -> None:
+        """What the vehicle logic said this tick, to the ground stations: notices, mission progress, a new home."""
+        veh = self.vehicle
         if veh.events:
             for text in veh.events:
                 self.statustext(text, SEV_INFO)

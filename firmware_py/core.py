@@ -130,6 +130,52 @@ class FlightCore:
         self.out.arm_length_cmd[:] = self._arm_len_cmd
         self.out.fold_cmd[:] = self._fold_cmd
 
+    # ------------------------------------------------------------------ the tick's C body
+    #: the bound cext FlightTick (None: not bound, or kernels it cannot run); rebuilt with the controller
+    flight_tick = None
+    _flight_tick_buffers = None
+
+    def bind_flight_tick(self, nav: np.ndarray, enc_lengths: np.ndarray, enc_folds: np.ndarray):
+        """Run this core's estimator and controller through one C object per tick from now on
+        (``cext._kernels.FlightTick``: the estimate into ``nav``, the control tick, the actuator outputs),
+        equal to :meth:`estimate` then :meth:`tick` on the estimate; use it as :meth:`fast_estimate` and
+        :meth:`fast_tick`. ``nav`` is a float32 buffer of 13 or 21 words, the encoders' arrays the
+        drivers' (4 float32 each). Returns the FlightTick, or None where it cannot run these kernels (a
+        kernel backend's, fixed point or the C not built): the two-call path then stays the one."""
+        self._flight_tick_buffers = (nav, enc_lengths, enc_folds)
+        self._rebind_flight_tick()
+        return self.flight_tick
+
+    def _rebind_flight_tick(self) -> None:
+        self.flight_tick = None
+        bufs = self._flight_tick_buffers
+        if bufs is None:
+            return
+        try:
+            from cext._kernels import FlightTick
+        except ImportError:
+            return
+        ctl = self._adrc if self._adrc is not None else self._baseline
+        try:
+            self.flight_tick = FlightTick(self.estimator.kernel, ctl, float(self.airframe.speed_max), *bufs)
+        except TypeError:      # a backend's, fixed point's or a subclassed kernel: its own tick must run
+            self.flight_tick = None
+
+    def fast_estimate(self, time_usec: int, sensors) -> list[float]:
+        """:meth:`estimate` through the bound FlightTick: the readings' ``updated`` bits consumed, the
+        estimate in the bound ``nav`` and the controller's input; returns [pos3, vel3, quat4] floats
+        (``flight_tick.healthy`` for the estimator's verdict)."""
+        vals = self.flight_tick.estimate(time_usec, sensors.updated)
+        sensors.updated = 0
+        return vals
+
+    def fast_tick(self) -> CoreOutput:
+        """:meth:`tick` on the estimate of the last :meth:`fast_estimate`, through the bound FlightTick;
+        the actuator controls and decoded speeds are in ``flight_tick.controls`` / ``.speeds``."""
+        out = self.out
+        out.flags = self.flight_tick.control()
+        return out
+
     # ------------------------------------------------------------------ model
     def model_mass(self) -> float:
         """The mass the controller believes (airframe total x FC_MASS_SCALE)."""
@@ -189,6 +235,7 @@ class FlightCore:
             self.out.rotor_speed_cmd = self._baseline.rotor_cmd
             self.out.wrench = self._baseline.wrench
             self.out.att_ref = self._baseline.att_ref
+        self._rebind_flight_tick()
 
     def _baseline_model(self) -> dict:
         """The model a baseline kernel flies on and allocates with (pfc_base_model_t)."""

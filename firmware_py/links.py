@@ -14,6 +14,8 @@ import socket
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from prunefc.conventions import TABLE_PX4
 from prunefc.dialect import mavlink
 from prunefc.mavwire import Scanner, frame_v2, payload_of
@@ -281,8 +283,9 @@ class GcsLink:
             size += len(frame)
         self._send_datagram(b"".join(batch), len(batch))
 
-    def send(self, msg: Any) -> None:
-        """Pack ``msg`` with this link's sequence number (and signature) and send it; the sequence advances."""
+    def send(self, msg: Any, payload: bytes | None = None) -> None:
+        """Pack ``msg`` with this link's sequence number (and signature) and send it; the sequence advances.
+        ``payload``: ``payload_of(msg)`` when the caller has it already (used on an unsigned link only)."""
         mav = self.mav
         if self.signed:
             # pymavlink adds 1 per frame; follow the wall clock too, or after a long run a peer that
@@ -297,7 +300,7 @@ class GcsLink:
             # pymavlink's field packing, our framing (its Python framing was most of the telemetry's cost)
             cls = type(msg)       # (a field may be called "id": RAW_IMU, HIL_SENSOR)
             frame = frame_v2(mav.seq, mav.srcSystem, mav.srcComponent, cls.id, bytes((cls.crc_extra,)),
-                             payload_of(msg))
+                             payload_of(msg) if payload is None else payload)
         # what pymavlink's send() does after pack(): ground stations count lost frames from the gaps
         mav.seq = (mav.seq + 1) & 0xFF
         self.send_bytes(frame)
@@ -345,6 +348,17 @@ MUTE_PLANT_S = 3.0
 HilScanner = Scanner
 
 
+def _actuator_packer(sysid: int, compid: int):
+    """The C packer of the two actuator frames (``prunefc._mavscan.ActuatorFrames``), or None (not built,
+    or a dialect whose layout it does not know): the Framer's encoders are the definition of the bytes."""
+    try:
+        from prunefc._mavscan import ActuatorFrames
+        return ActuatorFrames(_mod.MAVLink_prunefc_hil_arm_controls_message,
+                              _mod.MAVLink_hil_actuator_controls_message, sysid, compid)
+    except (ImportError, ValueError):
+        return None
+
+
 class HilLink:
     """TCP client to the plant's HIL server (PX4-style: the simulator listens, the firmware connects).
 
@@ -384,6 +398,7 @@ class HilLink:
         self.framer = Framer(sysid, compid)
         self.encode_arm_controls = self.framer.encoder(_mod.MAVLink_prunefc_hil_arm_controls_message)
         self.encode_actuator_controls = self.framer.encoder(_mod.MAVLink_hil_actuator_controls_message)
+        self._actuators = _actuator_packer(sysid, compid)
         self.counters = LinkCounters()
         self.retry_s = retry_s
         self._next_try = 0.0
@@ -468,6 +483,36 @@ class HilLink:
                 pass
             self.sock = None
             self.disconnects += 1
+
+    def actuator_frames(self, time_usec: int, lengths: np.ndarray, folds: np.ndarray, controls, mode: int,
+                        flags: int) -> bytes:
+        """A tick's ``PRUNEFC_HIL_ARM_CONTROLS`` + ``HIL_ACTUATOR_CONTROLS`` (float32 arrays of 4 arm
+        lengths and folds; ``controls`` 16 float32 values, an array or a list), in the framer's sequence."""
+        fr = self.framer
+        c = self._actuators
+        if c is not None and type(controls) is np.ndarray:
+            data = c.pack(fr.seq, time_usec, lengths, folds, controls, flags, mode)
+            fr.seq = (fr.seq + 2) & 0xFF
+            return data
+        if type(controls) is np.ndarray:
+            controls = controls.tolist()
+        return (self.encode_arm_controls(time_usec, lengths.tolist(), folds.tolist())
+                + self.encode_actuator_controls(time_usec, controls, mode, flags))
+
+    def actuator_frames_bound(self, time_usec: int, lengths: np.ndarray, folds: np.ndarray, controls: np.ndarray,
+                              mode: int, flags: int) -> bytes:
+        """:meth:`actuator_frames` for arrays that stay the same objects tick after tick (the C packer keeps
+        them bound, which saves converting them every tick)."""
+        c = self._actuators
+        if c is None:
+            return self.actuator_frames(time_usec, lengths, folds, controls, mode, flags)
+        b = c.bound
+        if b is None or b[0] is not lengths or b[1] is not folds or b[2] is not controls:
+            c.bind(lengths, folds, controls)
+        fr = self.framer
+        data = c.pack_bound(fr.seq, time_usec, flags, mode)
+        fr.seq = (fr.seq + 2) & 0xFF
+        return data
 
     def send_bytes(self, data: bytes) -> bool:
         """Write whole frames to the plant; False (and disconnected) if the connection broke."""

@@ -219,6 +219,12 @@ class Scheduler:
                            exec_max_us=st.exec_max_ns / 1000.0, late_p50_us=float(l50), late_p99_us=float(l99),
                            late_max_us=lmax, load_percent=load)
 
+    def load_percent(self, task: Task) -> float:
+        """The task's ``load_percent`` of :meth:`summary` (its window's time over its periods), without the
+        percentiles (SYS_STATUS reads only this, twice a second)."""
+        ex = task.stats.recent_exec_us()
+        return 100.0 * float(ex.sum()) / (ex.size * task.period_us) if ex.size else 0.0
+
     def summaries(self) -> list[TaskSummary]:
         """:meth:`summary` of every task, in registration order."""
         return [self.summary(t) for t in sorted(self.tasks, key=lambda t: t.task_id)]

@@ -163,6 +163,7 @@ class Telemetry:
             return False, f"message {int(msg_id)} is not a stream of this firmware"
         if interval_us == -1:
             st.interval_us = 0
+            self._next_due_us = None
             return True, ""
         if interval_us == 0:
             st.interval_us = DEFAULT_INTERVALS_US[st.name]
@@ -171,6 +172,7 @@ class Telemetry:
         else:
             st.interval_us = int(interval_us)
         st.next_us = now_us
+        self._next_due_us = None
         return True, ""
 
     @staticmethod
@@ -182,9 +184,20 @@ class Telemetry:
         # a mode the last CURRENT_MODE did not report: due at once (unless the client stopped the stream)
         return self.status.mode != self._mode_reported and self._current_mode_stream.interval_us > 0
 
+    #: the earliest next_us of the streams that send (None: to be worked out again)
+    _next_due_us: int | None = None
+
     def due(self, now_us: int) -> bool:
         """True if :meth:`run` at ``now_us`` would send at least one stream."""
-        return self._mode_changed() or any(self._is_due(st, now_us) for st in self.streams.values())
+        if self._mode_changed():
+            return True
+        nxt = self._next_due_us
+        if nxt is None:
+            # the streams only change here (run, set_interval): one scan after each, not one per task
+            nxt = self._next_due_us = min((st.next_us for st in self.streams.values()
+                                           if st.interval_us > 0 and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT),
+                                          default=1 << 62)
+        return nxt <= now_us
 
     def run(self, now_us: int) -> None:
         """The telemetry task: send every stream that is due (CURRENT_MODE also when the mode changed)."""
@@ -196,6 +209,7 @@ class Telemetry:
             for msg in st.build(now_us):
                 self._send(msg)
             st.next_us = now_us + st.interval_us if now_us - st.next_us >= st.interval_us else st.next_us + st.interval_us
+        self._next_due_us = None
 
     def heartbeat(self, now_us: int) -> None:
         """The heartbeat task (1 Hz unless changed with SET_MESSAGE_INTERVAL)."""
@@ -356,12 +370,7 @@ class Telemetry:
         d.fold_cmd = list(fc)
         d.length_meas = fw.arms.tolist()
         d.fold_meas = fw.folds.tolist()
-        af = self._airframe
-        try:
-            d.min_singular = min_singular_value(wrench_map_for(af, fw.arms.astype(float), fw.folds.astype(float)),
-                                                af.arm_length_nominal)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
-            d.min_singular = float("nan")
+        d.min_singular = self._min_singular(fw.arms, fw.folds)
         flags = 0
         if (np.any(np.abs(np.asarray(lc) - fw.arms) > 1e-3)
                 or np.any(np.abs(np.asarray(fc) - fw.folds) > math.radians(0.2))):
@@ -372,6 +381,22 @@ class Telemetry:
             flags |= _m.PRUNEFC_DEFORM_FLAGS_SATURATED
         d.flags = flags
         return [d]
+
+    _singular_key: bytes | None = None
+    _singular = math.nan
+
+    def _min_singular(self, arms: np.ndarray, folds: np.ndarray) -> float:
+        """The allocation's smallest singular value for these measured arms (an SVD: kept while they stay)."""
+        key = arms.tobytes() + folds.tobytes()
+        if key != self._singular_key:
+            af = self._airframe
+            try:
+                value = min_singular_value(wrench_map_for(af, arms.astype(float), folds.astype(float)),
+                                           af.arm_length_nominal)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                value = float("nan")
+            self._singular_key, self._singular = key, value
+        return self._singular
 
     def _build_prunefc_eso_state(self, now_us: int) -> list:
         st = self.status
@@ -486,7 +511,7 @@ class Telemetry:
             percent = 100.0 * float(c.mean()) / self.mcu.budget_cycles if c.size else 0.0
             return percent_to_sys_status_load(percent)
         timing = self._timing
-        return percent_to_sys_status_load(timing.summary(timing.task(self._load_task)).load_percent)
+        return percent_to_sys_status_load(timing.load_percent(timing.task(self._load_task)))
 
     # --- on request ----------------------------------------------------------------------------
     def autopilot_version(self):

@@ -207,7 +207,17 @@ class Vehicle:
     def set_param(self, name: str, value: float) -> bool:
         """Set a firmware parameter (the store has validated the range)."""
         self.values[name] = float(value)
+        if name == "FS_TILT_MAX":
+            self._tilt_cos = None
         return True
+
+    _tilt_cos = None
+
+    def _tilt_cos_min(self) -> float:
+        # cos(FS_TILT_MAX), worked out when the parameter changes rather than every tick
+        if self._tilt_cos is None:
+            self._tilt_cos = math.cos(math.radians(min(self.values["FS_TILT_MAX"], 180.0)))
+        return self._tilt_cos
 
     # --- state ----------------------------------------------------------------------------------
     def height(self) -> float:
@@ -223,21 +233,26 @@ class Vehicle:
     def observe(self, time_us: int, pos, vel, quat, arms=None, folds=None) -> None:
         """Take the latest plant state (called by the control task before the core's tick); ``arms`` and
         ``folds`` (measured lengths m, folds rad) tell a mission's deform item when the arms got there."""
-        if arms is not None and folds is not None:
-            self._arms_meas = (arms, folds)
         p = pos.tolist() if hasattr(pos, "tolist") else [float(v) for v in pos]
         v = vel.tolist() if hasattr(vel, "tolist") else [float(x) for x in vel]
         q = quat.tolist() if hasattr(quat, "tolist") else [float(x) for x in quat]
+        self.observe_flat(time_us, p + v + q, arms, folds)
+
+    def observe_flat(self, time_us: int, s: list, arms=None, folds=None) -> None:
+        """:meth:`observe` with the state as one list of floats [pos3, vel3, quat4] (what the control
+        task's C body returns)."""
+        if arms is not None and folds is not None:
+            self._arms_meas = (arms, folds)
         # one sum is non-finite iff some element is (or the sum overflows: absurd values anyway)
-        self.state_finite = math.isfinite(p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + q[0] + q[1] + q[2] + q[3])
+        self.state_finite = math.isfinite(s[0] + s[1] + s[2] + s[3] + s[4] + s[5] + s[6] + s[7] + s[8] + s[9])
         if not self.state_finite:
             self._nonfinite(time_us)
             return
         self._nonfinite_since = None
         self.time_us = time_us
-        self.pos = (p[0], p[1], p[2])
-        self.vel = (v[0], v[1], v[2])
-        self._quat = q
+        self.pos = (s[0], s[1], s[2])
+        self.vel = (s[3], s[4], s[5])
+        q = self._quat = s[6:10]
         if not self.home_set:
             self._take_home(self.pos)
             self.target_pos = self.pos
@@ -245,11 +260,11 @@ class Vehicle:
         self.have_state = True
         self._update_landed(time_us)
         if self.armed:
-            self._check_failsafes(time_us, q)
-        if self.armed and self.mode == MODE_OFFBOARD and self._velocity_active():
-            self._velocity_step(time_us)
-        if self.armed and self.mode == MODE_MISSION and self.flight is not None:
-            self._mission_step(time_us)
+            self._check_failsafes(time_us, q)      # may land, hold or disarm: read again below
+            if self.armed and self.mode == MODE_OFFBOARD and self._velocity_active():
+                self._velocity_step(time_us)
+            if self.armed and self.mode == MODE_MISSION and self.flight is not None:
+                self._mission_step(time_us)
 
     @property
     def yaw(self) -> float:
@@ -271,7 +286,7 @@ class Vehicle:
         tilt_max = vals["FS_TILT_MAX"]
         if tilt_max > 0.0:
             c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
-            if c < math.cos(math.radians(min(tilt_max, 180.0))):
+            if c < self._tilt_cos_min():
                 tilt = math.degrees(math.acos(max(-1.0, min(1.0, c))))
                 self._failsafe_action(f"failsafe: tilt {tilt:.0f} deg beyond FS_TILT_MAX={tilt_max:g}", now_us)
                 return

@@ -197,17 +197,26 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
     ticks_before = len(backend.cycles) if backend is not None else 0
     on_sensors = state_source == "estimated"
     if on_sensors:
-        from firmware_py.sensing import SensorInput
+        from firmware_py.sensing import make_sensor_input
         from prunefc.dialect import mavlink
         from sim_bridge.encoders import SensorEncoder
         from sim_bridge.hil import make_sensors
 
         suite = sensor_suite or make_sensors(airframe, sensors, seed, sensor_noise_scale)
         suite.reset(plant)
-        sensor_fields = SensorEncoder(mavlink()).wire_fields
-        sens = SensorInput()
+        encoder = SensorEncoder(mavlink())
+        sensor_fields, drive = encoder.wire_fields, encoder.drive
+        sens = make_sensor_input()
         sens.bind(core.estimator.sens)      # as the firmware does: the readings land in the estimator's struct
         feed = sens.feed
+        # and as the firmware does, the control tick's body in C where the kernels allow it
+        nav = np.zeros(21, dtype=np.float32)
+        ft = core.bind_flight_tick(nav, sens.enc_lengths, sens.enc_folds)
+        if ft is not None:
+            meas_views = (nav[0:3], nav[3:6], nav[6:10], nav[10:13], nav[13:17], nav[17:21])
+            speeds = ft.speeds
+    else:
+        ft = None
     p0 = plant.position_ned
     core.set_position_target(float(p0[0]), float(p0[1]), float(p0[2]), float(plant.euler[2]))
     if armed:
@@ -225,21 +234,30 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
             applied.append((ev.t, ev.kind, ev.args, apply_event(core, plant, ev)))
             ei += 1
         if on_sensors:
-            for msgid, fields in sensor_fields(suite.sample(plant)):
-                feed(msgid, fields)
-            est = core.estimate(t_usec, sens)
-            meas = hilcodec.measurement_from_plant(est.pos, est.vel, est.quat, est.omega, sens.enc_lengths,
-                                                   sens.enc_folds)
+            r = suite.sample(plant)
+            if not drive(r, sens):
+                for msgid, fields in sensor_fields(r):
+                    feed(msgid, fields)
+        if ft is not None:
+            # FlightCore.fast_estimate / fast_tick: estimate() then tick() on it, in C (the same values)
+            core.fast_estimate(t_usec, sens)
+            out = core.fast_tick()
+            meas, rotor_cmd = meas_views, speeds
         else:
-            meas = hilcodec.measurement_from_plant(plant.position_ned, plant.velocity_ned, plant.quaternion,
-                                                   plant.omega_body, plant.arm_lengths, plant.fold_angles)
-        out = core.tick(t_usec, *meas)
-        rotor_cmd = hilcodec.rotor_commands(hilcodec.rotor_controls(out.rotor_speed_cmd, speed_max), speed_max)
+            if on_sensors:
+                est = core.estimate(t_usec, sens)
+                meas = hilcodec.measurement_from_plant(est.pos, est.vel, est.quat, est.omega, sens.enc_lengths,
+                                                       sens.enc_folds)
+            else:
+                meas = hilcodec.measurement_from_plant(plant.position_ned, plant.velocity_ned, plant.quaternion,
+                                                       plant.omega_body, plant.arm_lengths, plant.fold_angles)
+            out = core.tick(t_usec, *meas)
+            rotor_cmd = hilcodec.rotor_commands(hilcodec.rotor_controls(out.rotor_speed_cmd, speed_max), speed_max)
         lengths_cmd, folds_cmd = hilcodec.arm_commands(out.arm_length_cmd, out.fold_cmd)
         if rec is not None:
             rec.record(k, plant, meas, core, out, rotor_cmd)
             if on_sensors:
-                rec.est_status[k] = est.status
+                rec.est_status[k] = core.estimator.status
         plant.step(rotor_cmd, lengths_cmd, folds_cmd)
     if rec is None:
         return None

@@ -1,5 +1,5 @@
 """The MAVLink 2 frame scanner of :mod:`prunefc.mavwire` in C: same frames, same counters, same leftovers;
-and its one-frame framer (:func:`frame_v2`).
+its one-frame framer (:func:`frame_v2`), and the firmware's actuator frames (:class:`ActuatorFrames`).
 
 :class:`prunefc.mavwire.PyScanner` is the definition; this is the per-tick
 path of both ends of the HIL link, where the Python scanner's byte slicing and
@@ -12,7 +12,7 @@ junk and damaged frames cut at random points and compares everything.
 """
 from cpython.bytearray cimport PyByteArray_AS_STRING, PyByteArray_GET_SIZE
 from cpython.bytes cimport PyBytes_AS_STRING, PyBytes_FromStringAndSize
-from libc.stdint cimport uint8_t, uint16_t, uint32_t
+from libc.stdint cimport uint8_t, uint16_t, uint32_t, uint64_t
 from libc.string cimport memchr, memcpy
 from prunefc._mavcrc cimport crc_x25
 
@@ -126,18 +126,11 @@ cdef class CScanner:
         return out
 
 
-def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, bytes payload):
-    """:func:`prunefc.mavwire.frame_v2_python` in C: header, payload without trailing zeros (one kept), CRC."""
-    cdef Py_ssize_t plen = len(payload)
-    cdef const uint8_t *pl = <const uint8_t *>PyBytes_AS_STRING(payload)
-    if len(crc_extra) != 1:
-        raise ValueError("crc_extra is one byte")
-    if plen > 255:
-        raise ValueError(f"payload of {plen} bytes: MAVLink 2 carries at most 255")
+cdef Py_ssize_t _frame_into(uint8_t *o, int seq, int sysid, int compid, uint32_t msgid, uint8_t extra,
+                            const uint8_t *pl, Py_ssize_t plen) noexcept nogil:
+    # one MAVLink 2 frame at o: header, payload without trailing zeros (one kept), CRC; its length
     while plen > 1 and pl[plen - 1] == 0:
         plen -= 1
-    out = PyBytes_FromStringAndSize(NULL, 12 + plen)
-    cdef uint8_t *o = <uint8_t *>PyBytes_AS_STRING(out)
     o[0] = 0xFD
     o[1] = <uint8_t>plen
     o[2] = 0
@@ -150,8 +143,82 @@ def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, by
     o[9] = (msgid >> 16) & 0xFF
     if plen:
         memcpy(o + 10, pl, plen)
-    cdef uint8_t extra = (<const uint8_t *>PyBytes_AS_STRING(crc_extra))[0]
     cdef uint16_t crc = crc_x25(&extra, 1, crc_x25(o + 1, 9 + plen, 0xFFFF))
     o[10 + plen] = crc & 0xFF
     o[11 + plen] = crc >> 8
-    return out
+    return 12 + plen
+
+
+def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, bytes payload):
+    """:func:`prunefc.mavwire.frame_v2_python` in C: header, payload without trailing zeros (one kept), CRC."""
+    cdef Py_ssize_t plen = len(payload)
+    if len(crc_extra) != 1:
+        raise ValueError("crc_extra is one byte")
+    if plen > 255:
+        raise ValueError(f"payload of {plen} bytes: MAVLink 2 carries at most 255")
+    cdef uint8_t buf[12 + 255]
+    cdef Py_ssize_t n = _frame_into(buf, seq, sysid, compid, msgid,
+                                    (<const uint8_t *>PyBytes_AS_STRING(crc_extra))[0],
+                                    <const uint8_t *>PyBytes_AS_STRING(payload), plen)
+    return PyBytes_FromStringAndSize(<char *>buf, n)
+
+
+cdef class ActuatorFrames:
+    """The firmware's two actuator frames of a tick in one call: ``PRUNEFC_HIL_ARM_CONTROLS`` then
+    ``HIL_ACTUATOR_CONTROLS``, the same bytes as the two ``prunefc.mavwire.Framer`` encoders (tested).
+
+    ``ActuatorFrames(arm_cls, actuator_cls, sysid, compid)`` takes the dialect's two message classes and
+    refuses (ValueError) a layout other than the one packed here (``<Q4f4f``; ``<QQ16fB``) or a
+    big-endian host. :meth:`pack` takes the float32 arrays as they are, so no float is boxed.
+    """
+    cdef uint32_t arm_id, act_id
+    cdef uint8_t arm_extra, act_extra
+    cdef int sysid, compid
+    cdef const float[::1] b_len, b_fold, b_ctrl
+    cdef readonly object bound
+
+    def __init__(self, arm_cls, actuator_cls, int sysid, int compid):
+        import sys
+        if (arm_cls.unpacker.format, actuator_cls.unpacker.format) != ("<Q4f4f", "<QQ16fB") \
+                or sys.byteorder != "little":
+            raise ValueError("a layout (or byte order) this packer does not know")
+        self.arm_id, self.arm_extra = arm_cls.id, arm_cls.crc_extra
+        self.act_id, self.act_extra = actuator_cls.id, actuator_cls.crc_extra
+        self.sysid, self.compid = sysid, compid
+
+    def bind(self, lengths, folds, controls):
+        """Keep these three float32 arrays for :meth:`pack_bound` (the firmware's are the same every tick)."""
+        self._check(lengths, folds, controls)
+        self.b_len, self.b_fold, self.b_ctrl = lengths, folds, controls
+        self.bound = (lengths, folds, controls)
+
+    def pack_bound(self, int seq, uint64_t time_usec, uint64_t flags, uint8_t mode):
+        """:meth:`pack` on the arrays given to :meth:`bind`."""
+        if self.bound is None:
+            raise ValueError("nothing bound")
+        return self._pack(seq, time_usec, self.b_len, self.b_fold, self.b_ctrl, flags, mode)
+
+    def pack(self, int seq, uint64_t time_usec, const float[::1] lengths, const float[::1] folds,
+             const float[::1] controls, uint64_t flags, uint8_t mode):
+        """Both frames (sequence numbers ``seq`` and ``seq + 1``) as one bytes object."""
+        self._check(lengths, folds, controls)
+        return self._pack(seq, time_usec, lengths, folds, controls, flags, mode)
+
+    @staticmethod
+    def _check(const float[::1] lengths, const float[::1] folds, const float[::1] controls):
+        if lengths.shape[0] != 4 or folds.shape[0] != 4 or controls.shape[0] != 16:
+            raise ValueError("4 lengths, 4 folds and 16 controls")
+
+    cdef bytes _pack(self, int seq, uint64_t time_usec, const float[::1] lengths, const float[::1] folds,
+                     const float[::1] controls, uint64_t flags, uint8_t mode):
+        cdef uint8_t pl[81]
+        cdef uint8_t out[2 * 12 + 40 + 81]
+        memcpy(pl, &time_usec, 8)
+        memcpy(pl + 8, &lengths[0], 16)
+        memcpy(pl + 24, &folds[0], 16)
+        cdef Py_ssize_t n = _frame_into(out, seq, self.sysid, self.compid, self.arm_id, self.arm_extra, pl, 40)
+        memcpy(pl + 8, &flags, 8)
+        memcpy(pl + 16, &controls[0], 64)
+        pl[80] = mode
+        n += _frame_into(out + n, seq + 1, self.sysid, self.compid, self.act_id, self.act_extra, pl, 81)
+        return PyBytes_FromStringAndSize(<char *>out, n)

@@ -282,6 +282,18 @@ class SensorEncoder:
             n = pack(buf, n, layout, vals)
         return bytes(buf[:n])
 
+    def drive(self, r, drivers) -> bool:
+        """Hand a tick without a GNSS fix straight to C drivers (``firmware_py._cdrivers.CSensorInput``):
+        their ``imu_tick`` leaves them as :meth:`wire_fields` fed to them would, without building the fields.
+        False (nothing fed) for a tick with a fix, drivers without ``imu_tick``, or readings the wire
+        would refuse: the caller then feeds :meth:`wire_fields`."""
+        tick = getattr(drivers, "imu_tick", None)
+        if r.gps is not None or tick is None:
+            return False
+        bits = self._latch(r)           # latching again on the fallback path gives the same values
+        p_hpa, _alt, temp = self._baro
+        return tick(r.time_usec, r.accel, r.gyro, self._mag, p_hpa, bits, r.enc_lengths, r.enc_folds, temp)
+
     def wire_fields(self, r) -> list[tuple[int, tuple]]:
         """``(msgid, wire-order fields)`` as the firmware's HIL scanner yields them for :meth:`frames`."""
         out = []

@@ -18,7 +18,7 @@ import hashlib
 import socket
 import struct
 
-from support.bench import Bench
+from support.bench import Bench, capture_into
 from support.fakes import m
 
 from firmware_py.links import SigningTimestampStore, signing_timestamp_now
@@ -139,7 +139,7 @@ def test_signing_timestamp_is_monotonic_across_a_crash_and_a_clock_step_back(tmp
         assert rx.parser.signing.goodsig_count > good1
         # its outgoing stream starts at the reservation (ahead of the clock); a GCS on time is still obeyed
         b2.sent = []
-        b2.fw.gcs_links[1].send = b2.sent.append
+        b2.fw.gcs_links[1].send = capture_into(b2.sent)
         b2.deliver(_arm(_signer(KEY, wall1, link_id=5)))
         assert b2.fw.vehicle.armed and b2.fw.signing_rejects() == 0
         # a clean exit stores the exact next timestamp: the next run continues without a gap

@@ -53,6 +53,7 @@ def test_exec_statistics_misses_and_load_on_a_synthetic_load(clk):
     assert s.deadline_misses == 10
     assert s.overruns == 0
     assert s.load_percent == pytest.approx(100.0 * exec_us.sum() / (1000 * 1000))
+    assert sch.load_percent(task) == s.load_percent        # SYS_STATUS's cheap path: the same number
     assert S.percent_to_sys_status_load(s.load_percent) == round(10 * s.load_percent)
 
 

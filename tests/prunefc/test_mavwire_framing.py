@@ -80,3 +80,40 @@ def test_c_framer_is_the_python_definition():
         args = (int(rng.integers(256)), int(rng.integers(256)), int(rng.integers(256)), int(rng.integers(1 << 24)),
                 bytes((int(rng.integers(256)),)), payload[:255])
         assert mavwire.frame_v2(*args) == mavwire.frame_v2_python(*args)
+
+
+def test_the_c_actuator_frames_are_the_two_framer_encoders():
+    """``prunefc._mavscan.ActuatorFrames`` against ``Framer.encoder`` of both messages (the definition):
+    random and edge values (NaN, infinities, -0.0, denormals, zeros that MAVLink 2 truncates), every
+    sequence number including the wrap, both entry points."""
+    import pytest
+
+    _mavscan = pytest.importorskip("prunefc._mavscan")
+    from prunefc.mavwire import Framer
+
+    arm_cls, act_cls = m.MAVLink_prunefc_hil_arm_controls_message, m.MAVLink_hil_actuator_controls_message
+    packer = _mavscan.ActuatorFrames(arm_cls, act_cls, 7, 1)
+    ref = Framer(7, 1)
+    enc_arm, enc_act = ref.encoder(arm_cls), ref.encoder(act_cls)
+    rng = np.random.default_rng(5)
+    edge = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1e-42, 1.0, 3.4e38], dtype=np.float32)
+    lengths, folds, controls = (np.zeros(n, dtype=np.float32) for n in (4, 4, 16))
+    packer.bind(lengths, folds, controls)
+    for k in range(1500):
+        for a in (lengths, folds, controls):
+            a[:] = rng.normal(0, 2, a.size).astype(np.float32)
+            if rng.random() < 0.3:
+                a[:] = rng.choice(edge, a.size)
+            if rng.random() < 0.2:
+                a[:] = 0.0
+        t = int(rng.integers(0, 1 << 63)) if k % 3 else 0
+        flags, mode = int(rng.integers(0, 1 << 63)) * (k % 2), int(rng.integers(0, 256))
+        seq = ref.seq
+        want = enc_arm(t, lengths.tolist(), folds.tolist()) + enc_act(t, controls.tolist(), mode, flags)
+        assert packer.pack(seq, t, lengths, folds, controls, flags, mode) == want
+        assert packer.pack_bound(seq, t, flags, mode) == want
+    assert ref.seq == 1500 * 2 % 256
+    with pytest.raises(ValueError):
+        packer.pack(0, 0, lengths[:3], folds, controls, 0, 0)
+    with pytest.raises(ValueError):          # a layout it does not pack
+        _mavscan.ActuatorFrames(act_cls, arm_cls, 1, 1)

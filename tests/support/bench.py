@@ -28,6 +28,13 @@ from prunefc.wallclock import ManualClock, WallClock
 from .fakes import core_controller, free_port, m
 
 
+def capture_into(sent: list):
+    """A stand-in for ``GcsLink.send`` (same signature) that keeps the messages instead of sending them."""
+    def send(msg, payload=None) -> None:
+        sent.append(msg)
+    return send
+
+
 class Bench:
     """Firmware + direct state feed + captured replies."""
 
@@ -46,8 +53,8 @@ class Bench:
         self.sent: list = []          # what the API link (the one the bench talks on) sent
         self.sent_gcs: list = []      # what the other GCS link sent (broadcasts appear on both)
         if capture:
-            self.fw.gcs_links[1].send = self.sent.append      # capture, do not transmit
-            self.fw.gcs_links[0].send = self.sent_gcs.append
+            self.fw.gcs_links[1].send = capture_into(self.sent)      # capture, do not transmit
+            self.fw.gcs_links[0].send = capture_into(self.sent_gcs)
         self.link = self.fw.gcs_links[1]
         self.t_us = 0
         af = self.fw.airframe
