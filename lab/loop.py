@@ -214,9 +214,11 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
         ft = core.bind_flight_tick(nav, sens.enc_lengths, sens.enc_folds)
         if ft is not None:
             meas_views = (nav[0:3], nav[3:6], nav[6:10], nav[10:13], nav[13:17], nav[17:21])
-            speeds = ft.speeds
+            speeds, ft_estimate, ft_control, out = ft.speeds, ft.estimate, ft.control, core.out
     else:
         ft = None
+    # the C plant reads the float32 arm commands as they are (exactly their float64 values: arm_commands)
+    arms_direct = ft is not None and getattr(plant, "backend", None) == "c"
     p0 = plant.position_ned
     core.set_position_target(float(p0[0]), float(p0[1]), float(p0[2]), float(plant.euler[2]))
     if armed:
@@ -239,9 +241,11 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
                 for msgid, fields in sensor_fields(r):
                     feed(msgid, fields)
         if ft is not None:
-            # FlightCore.fast_estimate / fast_tick: estimate() then tick() on it, in C (the same values)
-            core.fast_estimate(t_usec, sens)
-            out = core.fast_tick()
+            # FlightCore.fast_estimate then fast_tick, without their two Python frames: estimate() then
+            # tick() on it, in C (the same values)
+            ft_estimate(t_usec, sens.updated)
+            sens.updated = 0
+            out.flags = ft_control()
             meas, rotor_cmd = meas_views, speeds
         else:
             if on_sensors:
@@ -253,7 +257,10 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
                                                        plant.omega_body, plant.arm_lengths, plant.fold_angles)
             out = core.tick(t_usec, *meas)
             rotor_cmd = hilcodec.rotor_commands(hilcodec.rotor_controls(out.rotor_speed_cmd, speed_max), speed_max)
-        lengths_cmd, folds_cmd = hilcodec.arm_commands(out.arm_length_cmd, out.fold_cmd)
+        if arms_direct:
+            lengths_cmd, folds_cmd = out.arm_length_cmd, out.fold_cmd
+        else:
+            lengths_cmd, folds_cmd = hilcodec.arm_commands(out.arm_length_cmd, out.fold_cmd)
         if rec is not None:
             rec.record(k, plant, meas, core, out, rotor_cmd)
             if on_sensors:

@@ -6,6 +6,10 @@ Same interface as :class:`sim_bridge.plant.ReferenceEngine`; the C does the
 whole step (servos, mass properties, the arms' relative angular momentum, RK4,
 ground, Dryden, outputs).
 """
+from cpython.float cimport PyFloat_AS_DOUBLE, PyFloat_CheckExact
+from cpython.list cimport PyList_CheckExact
+from cpython.tuple cimport PyTuple_CheckExact
+
 import numpy as np
 cimport numpy as cnp
 
@@ -60,20 +64,41 @@ cdef extern from "plant.h":
 
 
 cdef inline void _load(object src, double *dst, int n) except *:
-    """Copy n numbers from a float64 array (fast path) or any sequence into dst."""
-    cdef const double[::1] mv
-    cdef int i
-    if isinstance(src, np.ndarray) and (<cnp.ndarray>src).dtype == np.float64 and (<cnp.ndarray>src).ndim == 1:
-        mv = src
-        if mv.shape[0] != n:
-            raise ValueError(f"expected {n} numbers, got {mv.shape[0]}")
-        for i in range(n):
-            dst[i] = mv[i]
-    else:
+    """Copy n numbers from a float64 or float32 array or a list/tuple of floats (fast paths) or any sequence
+    into dst. The fast paths read the memory or the float objects directly: eight commands a step went
+    through a memoryview each, more than the step's own arithmetic in hover."""
+    cdef cnp.ndarray a
+    cdef int i, t
+    cdef const double *pd
+    cdef const float *pf
+    cdef object item
+    if cnp.PyArray_CheckExact(src):
+        a = <cnp.ndarray>src
+        if a.ndim == 1 and cnp.PyArray_ISCARRAY_RO(a):
+            if a.shape[0] != n:
+                raise ValueError(f"expected {n} numbers, got {a.shape[0]}")
+            t = cnp.PyArray_TYPE(a)
+            if t == cnp.NPY_DOUBLE:
+                pd = <const double *>cnp.PyArray_DATA(a)
+                for i in range(n):
+                    dst[i] = pd[i]
+                return
+            if t == cnp.NPY_FLOAT:            # float32 commands: widening is exact, as float() of each is
+                pf = <const float *>cnp.PyArray_DATA(a)
+                for i in range(n):
+                    dst[i] = pf[i]
+                return
+    elif PyList_CheckExact(src) or PyTuple_CheckExact(src):
         if len(src) != n:
             raise ValueError(f"expected {n} numbers, got {len(src)}")
         for i in range(n):
-            dst[i] = float(src[i])
+            item = src[i]
+            dst[i] = PyFloat_AS_DOUBLE(item) if PyFloat_CheckExact(item) else float(item)
+        return
+    if len(src) != n:
+        raise ValueError(f"expected {n} numbers, got {len(src)}")
+    for i in range(n):
+        dst[i] = float(src[i])
 
 
 cdef object _array(const double *src, int n):
