@@ -21,6 +21,8 @@ input struct itself (fill its views in place, no copy).
 """
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping
 
 import numpy as np
@@ -113,6 +115,11 @@ class SensorSample:
         self._buf[18] = v
 
 
+def _sqrt(x: float) -> float:
+    """numpy's sqrt of a float: NaN for a negative one (a covariance gone bad reports, it does not raise)."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
 class OnboardEstimator:
     """The C estimator with the firmware's parameters; see the module docstring."""
 
@@ -181,10 +188,9 @@ class OnboardEstimator:
     def report(self) -> tuple[int, tuple[float, float, float, float], tuple[float, float]]:
         """For ESTIMATOR_STATUS: (status bits, (vel, pos_horiz, pos_vert, mag) test ratios,
         (horizontal, vertical) position accuracy in m, 1-sigma from the covariance)."""
-        r = self.test_ratios
-        vp = self.var_pos
-        return (int(self._est.status), (float(r[0]), float(r[1]), float(r[2]), float(r[3])),
-                (float(np.sqrt(float(vp[0]) + float(vp[1]))), float(np.sqrt(float(vp[2])))))
+        r = self.test_ratios.tolist()
+        vp = self.var_pos.tolist()
+        return int(self._est.status), (r[0], r[1], r[2], r[3]), (_sqrt(vp[0] + vp[1]), _sqrt(vp[2]))
 
     @property
     def job(self) -> str:

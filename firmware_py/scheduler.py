@@ -207,8 +207,8 @@ class Scheduler:
         ex = st.recent_exec_us()
         late = st.recent_late_us()
         if ex.size:
-            p50, p99 = np.percentile(ex, [50.0, 99.0])
-            l50, l99 = np.percentile(late, [50.0, 99.0])
+            p50, p99 = _p50_p99(ex)
+            l50, l99 = _p50_p99(late)
             lmax = float(late.max())
             load = 100.0 * float(ex.sum()) / (ex.size * task.period_us)
         else:
@@ -228,6 +228,25 @@ class Scheduler:
     def summaries(self) -> list[TaskSummary]:
         """:meth:`summary` of every task, in registration order."""
         return [self.summary(t) for t in sorted(self.tasks, key=lambda t: t.task_id)]
+
+
+def _p50_p99(a: np.ndarray) -> tuple[float, float]:
+    """``np.percentile(a, [50, 99])`` (its default, linear interpolation, the same arithmetic) from one
+    partial sort: numpy's general path cost ~40 us a call, and the timing report makes a dozen a second."""
+    n = a.size
+    idx = []
+    for p in (50.0, 99.0):
+        v = p / 100.0 * (n - 1)
+        lo = int(math.floor(v))
+        idx.append((lo, min(lo + 1, n - 1), v - lo))
+    part = np.partition(a, sorted({k for lo, hi, _ in idx for k in (lo, hi)}))
+    out = []
+    for lo, hi, t in idx:
+        x, y = float(part[lo]), float(part[hi])
+        d = y - x
+        # numpy's _lerp: from the nearer end, so that t = 1 gives y exactly
+        out.append(y - d * (1.0 - t) if t >= 0.5 else x + d * t)
+    return out[0], out[1]
 
 
 def percent_to_sys_status_load(load_percent: float) -> int:

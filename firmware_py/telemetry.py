@@ -163,7 +163,7 @@ class Telemetry:
             return False, f"message {int(msg_id)} is not a stream of this firmware"
         if interval_us == -1:
             st.interval_us = 0
-            self._next_due_us = None
+            self._active = None
             return True, ""
         if interval_us == 0:
             st.interval_us = DEFAULT_INTERVALS_US[st.name]
@@ -172,44 +172,46 @@ class Telemetry:
         else:
             st.interval_us = int(interval_us)
         st.next_us = now_us
-        self._next_due_us = None
+        self._active = None
         return True, ""
-
-    @staticmethod
-    def _is_due(st: Stream, now_us: int) -> bool:
-        # HEARTBEAT has its own task
-        return st.interval_us > 0 and st.next_us <= now_us and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT
 
     def _mode_changed(self) -> bool:
         # a mode the last CURRENT_MODE did not report: due at once (unless the client stopped the stream)
         return self.status.mode != self._mode_reported and self._current_mode_stream.interval_us > 0
 
-    #: the earliest next_us of the streams that send (None: to be worked out again)
+    #: the streams that send (interval > 0; HEARTBEAT has its own task), in registration order, and the
+    #: earliest next_us among them; None: to be worked out again (set_interval changed a stream)
+    _active: list | None = None
     _next_due_us: int | None = None
+
+    def _active_streams(self) -> list:
+        if self._active is None:
+            self._active = [st for st in self.streams.values()
+                            if st.interval_us > 0 and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT]
+            self._next_due_us = min((st.next_us for st in self._active), default=1 << 62)
+        return self._active
 
     def due(self, now_us: int) -> bool:
         """True if :meth:`run` at ``now_us`` would send at least one stream."""
         if self._mode_changed():
             return True
-        nxt = self._next_due_us
-        if nxt is None:
-            # the streams only change here (run, set_interval): one scan after each, not one per task
-            nxt = self._next_due_us = min((st.next_us for st in self.streams.values()
-                                           if st.interval_us > 0 and st.msg_id != _m.MAVLINK_MSG_ID_HEARTBEAT),
-                                          default=1 << 62)
-        return nxt <= now_us
+        self._active_streams()
+        return self._next_due_us <= now_us
 
     def run(self, now_us: int) -> None:
         """The telemetry task: send every stream that is due (CURRENT_MODE also when the mode changed)."""
         if self._mode_changed():
             self._current_mode_stream.next_us = now_us     # its period counts from this one
-        for st in self.streams.values():
-            if not self._is_due(st, now_us):
-                continue
-            for msg in st.build(now_us):
-                self._send(msg)
-            st.next_us = now_us + st.interval_us if now_us - st.next_us >= st.interval_us else st.next_us + st.interval_us
-        self._next_due_us = None
+        nxt = 1 << 62
+        for st in self._active_streams():
+            if st.next_us <= now_us:
+                for msg in st.build(now_us):
+                    self._send(msg)
+                period = st.interval_us
+                st.next_us = now_us + period if now_us - st.next_us >= period else st.next_us + period
+            if st.next_us < nxt:
+                nxt = st.next_us
+        self._next_due_us = nxt     # the streams change only here and in set_interval: no scan per task
 
     def heartbeat(self, now_us: int) -> None:
         """The heartbeat task (1 Hz unless changed with SET_MESSAGE_INTERVAL)."""
@@ -320,7 +322,7 @@ class Telemetry:
         a = self._att
         a.time_boot_ms = _ms(now_us)
         a.roll, a.pitch, a.yaw = euler_from_quaternion(st.quat_list())
-        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in st.omega)
+        a.rollspeed, a.pitchspeed, a.yawspeed = st.omega.tolist()
         return [a]
 
     def _build_attitude_quaternion(self, now_us: int) -> list:
@@ -330,7 +332,7 @@ class Telemetry:
         a = self._attq
         a.time_boot_ms = _ms(now_us)
         a.q1, a.q2, a.q3, a.q4 = st.quat_list()
-        a.rollspeed, a.pitchspeed, a.yawspeed = (float(v) for v in st.omega)
+        a.rollspeed, a.pitchspeed, a.yawspeed = st.omega.tolist()
         return [a]
 
     def _build_local_position_ned(self, now_us: int) -> list:
@@ -339,8 +341,8 @@ class Telemetry:
             return []
         p = self._lpos
         p.time_boot_ms = _ms(now_us)
-        p.x, p.y, p.z = (float(v) for v in st.pos)
-        p.vx, p.vy, p.vz = (float(v) for v in st.vel)
+        p.x, p.y, p.z = st.pos.tolist()
+        p.vx, p.vy, p.vz = st.vel.tolist()
         return [p]
 
     def _build_position_target_local_ned(self, now_us: int) -> list:

@@ -129,3 +129,15 @@ def test_bad_periods_are_refused():
     sch.add("y", 10, lambda now: None)
     with pytest.raises(ValueError):
         sch.add("y", 10, lambda now: None)
+
+
+def test_the_summary_percentiles_are_numpys():
+    """The partial-sort p50/p99 of the summaries against ``np.percentile`` (linear), bit for bit."""
+    rng = np.random.default_rng(11)
+    for n in [1, 2, 3, 4, 99, 100, 101, 2047, 2048]:
+        for k in range(20):
+            a = rng.integers(0, 10**6, n).astype(np.float64) / 1000.0 if k % 2 else rng.normal(0.0, 50.0, n)
+            if k % 5 == 0:
+                a[: n // 2] = a[0]                 # ties
+            want = np.percentile(a, [50.0, 99.0])
+            assert S._p50_p99(a) == (float(want[0]), float(want[1]))
