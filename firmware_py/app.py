@@ -526,10 +526,20 @@ class Firmware:
         out = core.out
         out.flags = ft.control()
         self._last_out = out
-        self._pending_tx = self.hil.actuator_frames_bound(t, out.arm_length_cmd, out.fold_cmd, ft.controls,
-                                                          self._hil_mode(), self._controls_flags)
+        if ft is not self._packer_for:
+            self._packer_for = ft
+            self._pack_actuators = self.hil.actuator_packer(out.arm_length_cmd, out.fold_cmd, ft.controls)
+        pack = self._pack_actuators
+        if pack is not None:
+            self._pending_tx = pack(t, self._controls_flags, _HIL_ARMED if veh.armed else _HIL_DISARMED)
+        else:
+            self._pending_tx = self.hil.actuator_frames(t, out.arm_length_cmd, out.fold_cmd, ft.controls,
+                                                        self._hil_mode(), self._controls_flags)
         if veh.events or veh.mission_reached or veh.mission_current_changed or veh.home_changes != self._home_reported:
             self._vehicle_news()
+
+    _packer_for = None        # the FlightTick whose output arrays the actuator packer is bound to
+    _pack_actuators = None
 
     def _hil_mode(self) -> int:
         """HIL_ACTUATOR_CONTROLS.mode: HIL enabled, and armed when the vehicle is."""

@@ -499,20 +499,15 @@ class HilLink:
         return (self.encode_arm_controls(time_usec, lengths.tolist(), folds.tolist())
                 + self.encode_actuator_controls(time_usec, controls, mode, flags))
 
-    def actuator_frames_bound(self, time_usec: int, lengths: np.ndarray, folds: np.ndarray, controls: np.ndarray,
-                              mode: int, flags: int) -> bytes:
-        """:meth:`actuator_frames` for arrays that stay the same objects tick after tick (the C packer keeps
-        them bound, which saves converting them every tick)."""
+    def actuator_packer(self, lengths: np.ndarray, folds: np.ndarray, controls: np.ndarray):
+        """``pack(time_usec, flags, mode) -> bytes``: :meth:`actuator_frames` of these three float32 arrays as
+        they are at each call (arrays that stay the same objects tick after tick, bound once in C), in the
+        framer's sequence; None without the C packer."""
         c = self._actuators
         if c is None:
-            return self.actuator_frames(time_usec, lengths, folds, controls, mode, flags)
-        b = c.bound
-        if b is None or b[0] is not lengths or b[1] is not folds or b[2] is not controls:
-            c.bind(lengths, folds, controls)
-        fr = self.framer
-        data = c.pack_bound(fr.seq, time_usec, flags, mode)
-        fr.seq = (fr.seq + 2) & 0xFF
-        return data
+            return None
+        c.bind(lengths, folds, controls, self.framer)
+        return c.pack_next
 
     def send_bytes(self, data: bytes) -> bool:
         """Write whole frames to the plant; False (and disconnected) if the connection broke."""

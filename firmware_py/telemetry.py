@@ -26,7 +26,7 @@ from typing import Any, Callable
 import numpy as np
 
 from prunefc.airframe import Airframe
-from prunefc.attitude import euler_from_quaternion, quaternion_from_euler
+from prunefc.attitude import euler_from_floats, quaternion_from_euler
 from prunefc.conventions import (
     FLAG_SATURATED,
     MODE_ATTITUDE,
@@ -104,6 +104,11 @@ class Stream:
     interval_us: int
     build: Callable[[int], list]
     next_us: int = 0
+
+
+#: PRUNEFC_DEFORM_STATUS says MOVING while a measured arm is farther than this from its command (m, rad)
+_MOVING_LENGTH = 1e-3
+_MOVING_FOLD = math.radians(0.2)
 
 
 def _ms(now_us: int) -> int:
@@ -321,7 +326,7 @@ class Telemetry:
             return []
         a = self._att
         a.time_boot_ms = _ms(now_us)
-        a.roll, a.pitch, a.yaw = euler_from_quaternion(st.quat_list())
+        a.roll, a.pitch, a.yaw = euler_from_floats(*st.quat_list())
         a.rollspeed, a.pitchspeed, a.yawspeed = st.omega.tolist()
         return [a]
 
@@ -368,14 +373,16 @@ class Telemetry:
         d = self._deform
         d.time_usec = now_us
         lc, fc = fw.length_cmd, fw.fold_cmd
+        lm, fm = fw.arms.tolist(), fw.folds.tolist()
         d.length_cmd = list(lc)
         d.fold_cmd = list(fc)
-        d.length_meas = fw.arms.tolist()
-        d.fold_meas = fw.folds.tolist()
+        d.length_meas = lm
+        d.fold_meas = fm
         d.min_singular = self._min_singular(fw.arms, fw.folds)
         flags = 0
-        if (np.any(np.abs(np.asarray(lc) - fw.arms) > 1e-3)
-                or np.any(np.abs(np.asarray(fc) - fw.folds) > math.radians(0.2))):
+        # plain floats: four-element numpy arithmetic cost more than the rest of the message
+        if (any(abs(c - v) > _MOVING_LENGTH for c, v in zip(lc, lm))
+                or any(abs(c - v) > _MOVING_FOLD for c, v in zip(fc, fm))):
             flags |= _m.PRUNEFC_DEFORM_FLAGS_MOVING
         if fw.deform_refused:
             flags |= _m.PRUNEFC_DEFORM_FLAGS_REFUSED
@@ -428,7 +435,7 @@ class Telemetry:
         if not math.isfinite(x + y + z + vx + vy + vz):
             return []
         lat, lon, alt = geodetic(x, y, z)
-        yaw = euler_from_quaternion(st.quat_list())[2]
+        yaw = euler_from_floats(*st.quat_list())[2]
         hdg = int(round(math.degrees(yaw) * 100.0)) % 36000 if math.isfinite(yaw) else 0xFFFF
         return [_m.MAVLink_global_position_int_message(
             _ms(now_us), _deg_e7(lat), _deg_e7(lon), _clip_i32(alt * 1000.0), _clip_i32((st.home[2] - z) * 1000.0),

@@ -22,6 +22,7 @@ clock of whatever task runs next.
 from __future__ import annotations
 
 import socket
+from typing import Callable
 
 from prunefc.dialect import mavlink
 from prunefc.wallclock import SYSTEM, WallClock
@@ -40,9 +41,14 @@ def _state_frames(mav, m, t_usec: int, z: float) -> bytes:
     return out
 
 
-def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTEM) -> dict[str, float]:
-    """Run ``ticks`` lockstep ticks of the firmware against pre-packed states; return the figures."""
+def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTEM,
+            between: Callable[[], object] | None = None, chunks: int = 10) -> dict[str, float]:
+    """Run ``ticks`` lockstep ticks of the firmware against pre-packed states; return the figures.
+
+    ``between`` (if given) is called ``chunks`` times, evenly through the run, outside the firmware's
+    time: a reference measured there sees the same machine as the firmware's figures."""
     from .app import Firmware, FirmwareConfig
+    from .scheduler import TaskStats
 
     m = mavlink()
     # the telemetry goes somewhere real: a bound UDP socket nobody reads (the kernel drops what overflows it),
@@ -51,6 +57,9 @@ def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTE
     sink.bind(("127.0.0.1", 0))
     fw = Firmware(FirmwareConfig(gcs_port=0, api_port=0, gcs_remote=sink.getsockname(),
                                  api_remote=sink.getsockname(), quiet=True, controller=controller))
+    # the control task's record spans the whole run (its default window is the last 2048 runs), so that
+    # its median and a reference sampled through the run (``between``) cover the same stretch of time
+    fw.t_control.stats = TaskStats(window=ticks)
     plant_end, fw_end = socket.socketpair()
     fw_end.setblocking(False)
     plant_end.setblocking(False)
@@ -65,9 +74,15 @@ def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTE
         fw.vehicle.arm()
         tel_runs_before = fw.t_telemetry.stats.runs
         harness = 0.0           # the bench's own socket calls (the plant's end), left out of the firmware's time
+        aside = 0.0             # the time given to ``between``, left out of every figure
         clock = wall.perf_counter
         start = clock()
+        every = max(1, (ticks - 1) // chunks) if between is not None else 0
         for k in range(1, ticks):
+            if every and k % every == 0:
+                b0 = clock()
+                between()
+                aside += clock() - b0
             h0 = clock()
             plant_end.send(frames[k])
             h1 = clock()
@@ -89,8 +104,8 @@ def measure(ticks: int = 5000, controller: str = "adrc", wall: WallClock = SYSTE
         fw.close()
         plant_end.close()
         sink.close()
-    tick_us = 1e6 * elapsed / (ticks - 1)
-    fw_us = 1e6 * (elapsed - harness)
+    tick_us = 1e6 * (elapsed - aside) / (ticks - 1)
+    fw_us = 1e6 * (elapsed - aside - harness)
     return {"fw_tick_us": tick_us, "fw_ticks_per_s": 1e6 / tick_us,
             "fw_control_task_p50_us": ctl.exec_p50_us, "fw_control_task_p99_us": ctl.exec_p99_us,
             "fw_control_task_max_us": ctl.exec_max_us, "fw_telemetry_task_p50_us": tel.exec_p50_us,

@@ -20,7 +20,8 @@ PROVIDERS = [
     "sim_bridge.bench",       # plant_steps_per_s, plant_reference_steps_per_s
     "lab.kernel_bench",       # control_tick_us, reference_tick_us
     "lab.loop_bench",         # inprocess_ticks_per_s
-    "firmware_py.tickbench",  # fw_tick_us, fw_control_task_p50/p99/max_us (the firmware process's own work)
+    "lab.fw_bench",           # fw_tick_us, fw_control_task_p50/p99/max_us (the firmware process's own work),
+                              # fw_kernels_tick_us (its kernels, timed between its batches)
     "lab.link_bench",         # lockstep_ticks_per_s, pingpong_per_s, realtime jitter
     "lab.mcu.bench",          # mcu_f405_cycles_per_tick, emulated/counted ticks per second
     "lab.mcu.pil_bench",      # pil_ticks_per_s: the closed loop with the MCU in it, and where its time goes
@@ -75,15 +76,23 @@ def ratios(r: dict[str, Any]) -> dict[str, float]:
     - ``inprocess_c_fraction``: the share of an in-process tick spent in the C parts (one plant step, one
       estimator tick, one control tick, as measured alone): ``inprocess_ticks_per_s * (1 / plant_steps_per_s
       + kernels_tick_us / 1e6)``; the rest is the Python around them (the sensor models among it);
-    - ``fw_control_vs_kernels``: the firmware's control task (median) over the kernels it calls;
+      ``inprocess_c_fraction_hover`` the same with the plant step of that loop's own hover
+      (``plant_hover_step_us``): the demanding manoeuvre of ``plant_steps_per_s`` costs about twice a
+      hover step, which can put the first above 1;
+    - ``fw_control_vs_kernels``: the firmware's control task (median) over the kernels it calls, timed
+      between the firmware's own batches (``fw_kernels_tick_us``; ``kernels_tick_us`` where that is missing);
     - ``lockstep_vs_pingpong``: lockstep ticks per second over the bare pymavlink ping-pong's round trips.
     """
     out: dict[str, float] = {}
     if {"inprocess_ticks_per_s", "plant_steps_per_s", "kernels_tick_us"} <= r.keys():
         out["inprocess_c_fraction"] = r["inprocess_ticks_per_s"] * (1.0 / r["plant_steps_per_s"]
                                                                     + r["kernels_tick_us"] * 1e-6)
-    if {"fw_control_task_p50_us", "kernels_tick_us"} <= r.keys():
-        out["fw_control_vs_kernels"] = r["fw_control_task_p50_us"] / r["kernels_tick_us"]
+    if {"inprocess_ticks_per_s", "plant_hover_step_us", "kernels_tick_us"} <= r.keys():
+        out["inprocess_c_fraction_hover"] = r["inprocess_ticks_per_s"] * (r["plant_hover_step_us"]
+                                                                          + r["kernels_tick_us"]) * 1e-6
+    kernels = r.get("fw_kernels_tick_us", r.get("kernels_tick_us"))
+    if "fw_control_task_p50_us" in r and kernels is not None:
+        out["fw_control_vs_kernels"] = r["fw_control_task_p50_us"] / kernels
     if {"lockstep_ticks_per_s", "pingpong_per_s"} <= r.keys():
         out["lockstep_vs_pingpong"] = r["lockstep_ticks_per_s"] / r["pingpong_per_s"]
     return out

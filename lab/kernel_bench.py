@@ -75,6 +75,40 @@ def _estimator_tick_us(ticks: int, repeats: int, wall: WallClock = SYSTEM) -> fl
     return float(np.median(samples))
 
 
+class KernelProbe:
+    """The two kernels of a firmware control task on sensors, timed on demand: one pass of a hover's sensor
+    stream through a fresh estimator (``step_packed``) and as many ADRC hover ticks (``tick``), as
+    ``estimator_tick_us`` + ``control_tick_us`` measure them. For a ratio whose two sides must see the
+    same machine: :meth:`batch` runs between the firmware's own batches (``lab.fw_bench``)."""
+
+    def __init__(self, ticks: int = 1000, wall: WallClock = SYSTEM) -> None:
+        from cext import _kernels as K
+        from firmware_py.estimator import OnboardEstimator
+
+        self._rows, self._bits = _sensor_trace(ticks)
+        self._new_estimator = lambda: OnboardEstimator().kernel
+        self._args = _hover_args()
+        self._ctrl = K.AdrcController()
+        self._ctrl.set_armed(True)
+        self._ctrl.set_position_target(0.0, 0.0, -2.0, 0.0)
+        self._wall = wall
+        self.batch()                                  # warm-up
+
+    def batch(self) -> float:
+        """Microseconds of one estimator tick plus one control tick, the mean over one pass of the stream."""
+        rows, bits, args = self._rows, self._bits, self._args
+        step, tick, clock = self._new_estimator().step_packed, self._ctrl.tick, self._wall.perf_counter
+        n = len(rows)
+        t0 = clock()
+        for k in range(n):
+            step(1000 * k, rows[k], bits[k])
+        t1 = clock()
+        for _ in range(n):
+            tick(*args)
+        t2 = clock()
+        return (t2 - t0) / n * 1e6
+
+
 def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:
     """Median time of one control tick through Cython and of one float64 reference tick."""
     from cext import _kernels as K

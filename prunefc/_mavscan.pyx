@@ -175,7 +175,7 @@ cdef class ActuatorFrames:
     cdef uint8_t arm_extra, act_extra
     cdef int sysid, compid
     cdef const float[::1] b_len, b_fold, b_ctrl
-    cdef readonly object bound
+    cdef readonly object bound, framer
 
     def __init__(self, arm_cls, actuator_cls, int sysid, int compid):
         import sys
@@ -186,11 +186,23 @@ cdef class ActuatorFrames:
         self.act_id, self.act_extra = actuator_cls.id, actuator_cls.crc_extra
         self.sysid, self.compid = sysid, compid
 
-    def bind(self, lengths, folds, controls):
-        """Keep these three float32 arrays for :meth:`pack_bound` (the firmware's are the same every tick)."""
+    def bind(self, lengths, folds, controls, framer=None):
+        """Keep these three float32 arrays for :meth:`pack_bound` (the firmware's are the same every tick),
+        and the ``prunefc.mavwire.Framer`` whose sequence :meth:`pack_next` uses and advances."""
         self._check(lengths, folds, controls)
         self.b_len, self.b_fold, self.b_ctrl = lengths, folds, controls
         self.bound = (lengths, folds, controls)
+        self.framer = framer
+
+    def pack_next(self, uint64_t time_usec, uint64_t flags, uint8_t mode):
+        """:meth:`pack_bound` at the bound framer's sequence number, which then moves on by two."""
+        if self.bound is None or self.framer is None:
+            raise ValueError("nothing bound")
+        fr = self.framer
+        cdef int seq = fr.seq
+        out = self._pack(seq, time_usec, self.b_len, self.b_fold, self.b_ctrl, flags, mode)
+        fr.seq = (seq + 2) & 0xFF
+        return out
 
     def pack_bound(self, int seq, uint64_t time_usec, uint64_t flags, uint8_t mode):
         """:meth:`pack` on the arrays given to :meth:`bind`."""

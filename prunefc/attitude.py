@@ -26,6 +26,12 @@ def euler_from_quaternion(q) -> tuple[float, float, float]:
     length at +-90 deg gives +-pi/2, not a domain error.
     """
     w, x, y, z = (float(v) for v in q)
+    return euler_from_floats(w, x, y, z)
+
+
+def euler_from_floats(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`euler_from_quaternion` of a quaternion given as four Python floats (no conversion: the
+    telemetry's 50 Hz path)."""
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

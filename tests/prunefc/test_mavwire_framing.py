@@ -98,7 +98,8 @@ def test_the_c_actuator_frames_are_the_two_framer_encoders():
     rng = np.random.default_rng(5)
     edge = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1e-42, 1.0, 3.4e38], dtype=np.float32)
     lengths, folds, controls = (np.zeros(n, dtype=np.float32) for n in (4, 4, 16))
-    packer.bind(lengths, folds, controls)
+    nxt = Framer(7, 1)
+    packer.bind(lengths, folds, controls, nxt)
     for k in range(1500):
         for a in (lengths, folds, controls):
             a[:] = rng.normal(0, 2, a.size).astype(np.float32)
@@ -112,6 +113,8 @@ def test_the_c_actuator_frames_are_the_two_framer_encoders():
         want = enc_arm(t, lengths.tolist(), folds.tolist()) + enc_act(t, controls.tolist(), mode, flags)
         assert packer.pack(seq, t, lengths, folds, controls, flags, mode) == want
         assert packer.pack_bound(seq, t, flags, mode) == want
+        nxt.seq = seq
+        assert packer.pack_next(t, flags, mode) == want and nxt.seq == (seq + 2) & 0xFF
     assert ref.seq == 1500 * 2 % 256
     with pytest.raises(ValueError):
         packer.pack(0, 0, lengths[:3], folds, controls, 0, 0)
