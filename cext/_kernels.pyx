@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 cimport numpy as cnp
-from libc.math cimport isfinite
+from prunefc._rotorcodec cimport decode_control, encode_rotor
 from libc.stdint cimport uint32_t, uint64_t
 
 from cext.pfc cimport (
@@ -836,15 +836,6 @@ cdef class LqrKernel(_BaselineKernel):
 
 
 # ---------------------------------------------------------------- the control task's body in one place
-cdef inline double _clip01(double x) noexcept nogil:
-    # numpy's clip(x, 0, 1) as prunefc.hilcodec uses it: NaN passes, -0.0 stays -0.0
-    if 0.0 > x:
-        x = 0.0
-    if 1.0 < x:
-        x = 1.0
-    return x
-
-
 cdef class FlightTick:
     """One control tick on sensors as an MCU's control task runs it: the estimator's step, its estimate
     as the controller's measurement, the control tick and the actuator outputs, over the two kernels'
@@ -948,9 +939,7 @@ cdef class FlightTick:
     cdef void _encode(self) noexcept:
         cdef const float *cmd = self.ctl._out.rotor_cmd
         cdef int i
-        cdef double u
         for i in range(4):
             # prunefc.hilcodec: encode_rotor_controls, then decode_rotor_controls of the float32 value
-            self.ctrl[i] = <float>_clip01(cmd[i] / self.speed_max)
-            u = self.ctrl[i]
-            self.spd[i] = _clip01(u) * self.speed_max if isfinite(u) else 0.0
+            self.ctrl[i] = encode_rotor(cmd[i], self.speed_max)
+            self.spd[i] = decode_control(self.ctrl[i], self.speed_max)

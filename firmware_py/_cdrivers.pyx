@@ -71,6 +71,8 @@ cdef Py_ssize_t W_GPS_VEL = SENS_LAYOUT["gps_vel"].start
 cdef Py_ssize_t W_EPH = SENS_LAYOUT["gps_eph"]
 cdef Py_ssize_t W_EPV = SENS_LAYOUT["gps_epv"]
 cdef Py_ssize_t W_YAW = SENS_LAYOUT["gps_yaw"]
+#: the scalar readings by name -> their slot in CSensorInput._sc
+_SCALARS = {"baro_alt": 0, "gps_eph": 1, "gps_epv": 2, "gps_yaw": 3}
 cdef Py_ssize_t N_SENS = SENS_NFLOATS
 
 cdef object _VECTORS = ("gyro", "accel", "mag", "gps_pos", "gps_vel")
@@ -93,6 +95,15 @@ cdef inline bint _packs(double x) noexcept nogil:
     return not (isinf(<float> x) and not isinf(x))
 
 
+cdef tuple _fields(object f, Py_ssize_t n, str name):
+    """A frame's wire fields as a tuple of at least ``n`` (IndexError before anything is applied)."""
+    if type(f) is not tuple:
+        f = tuple(f)
+    if PyTuple_GET_SIZE(f) < n:
+        raise IndexError(f"{name} fields: tuple index out of range")
+    return <tuple> f
+
+
 cdef float *_vec_ptr(object arr, Py_ssize_t n) except NULL:
     """The data of a writable C-contiguous float32 array of ``n`` words (a view the drivers write through)."""
     cdef float[::1] v = arr
@@ -110,7 +121,7 @@ cdef class CSensorInput:
     float32 arrays this object owns.  See ``SensorInput`` for what each frame does.
     """
     # the vectors: the numpy arrays shown as attributes and the pointers the drivers write through
-    cdef object _gyro, _accel, _mag, _gps_pos, _gps_vel
+    cdef readonly object gyro, accel, mag, gps_pos, gps_vel
     cdef float *_pg
     cdef float *_pa
     cdef float *_pm
@@ -120,7 +131,7 @@ cdef class CSensorInput:
     cdef float *_pel
     cdef float *_pef
     # the scalars as SensorInput holds them (its attributes); the bound struct gets them when SensorInput's do
-    cdef float _baro_alt, _eph, _epv, _yaw
+    cdef float _sc[4]              # baro_alt, gps_eph, gps_epv, gps_yaw (_SCALARS)
     cdef object _sample
     cdef object _sbuf_obj          # the bound struct's float32 buffer (kept alive), or None
     cdef float *_sbuf              # its data: the scalars are written there; NULL: by setattr on the sample
@@ -130,14 +141,14 @@ cdef class CSensorInput:
 
     def __init__(self):
         """Zero readings, nothing updated, no tick yet (times -1), unbound."""
-        self._gyro, self._accel, self._mag = (np.zeros(3, dtype=np.float32) for _ in range(3))
-        self._gps_pos, self._gps_vel = np.zeros(3, dtype=np.float32), np.zeros(3, dtype=np.float32)
-        self._pg, self._pa, self._pm = _vec_ptr(self._gyro, 3), _vec_ptr(self._accel, 3), _vec_ptr(self._mag, 3)
-        self._pgp, self._pgv = _vec_ptr(self._gps_pos, 3), _vec_ptr(self._gps_vel, 3)
+        self.gyro, self.accel, self.mag = (np.zeros(3, dtype=np.float32) for _ in range(3))
+        self.gps_pos, self.gps_vel = np.zeros(3, dtype=np.float32), np.zeros(3, dtype=np.float32)
+        self._pg, self._pa, self._pm = _vec_ptr(self.gyro, 3), _vec_ptr(self.accel, 3), _vec_ptr(self.mag, 3)
+        self._pgp, self._pgv = _vec_ptr(self.gps_pos, 3), _vec_ptr(self.gps_vel, 3)
         self.enc_lengths = np.zeros(4, dtype=np.float32)
         self.enc_folds = np.zeros(4, dtype=np.float32)
         self._pel, self._pef = _vec_ptr(self.enc_lengths, 4), _vec_ptr(self.enc_folds, 4)
-        self._baro_alt = self._eph = self._epv = self._yaw = 0.0
+        self._sc[0] = self._sc[1] = self._sc[2] = self._sc[3] = 0.0
         self._sample = None
         self._sbuf_obj = None
         self._sbuf = NULL
@@ -147,85 +158,13 @@ cdef class CSensorInput:
         self.t_encoders = -1
         self.gps_raw = None
 
-    # ------------------------------------------------------------------ the vectors
-    # settable as SensorInput's attributes are: the drivers then write into the array given
-    @property
-    def gyro(self):
-        return self._gyro
-
-    @gyro.setter
-    def gyro(self, arr):
-        self._pg = _vec_ptr(arr, 3)
-        self._gyro = arr
-
-    @property
-    def accel(self):
-        return self._accel
-
-    @accel.setter
-    def accel(self, arr):
-        self._pa = _vec_ptr(arr, 3)
-        self._accel = arr
-
-    @property
-    def mag(self):
-        return self._mag
-
-    @mag.setter
-    def mag(self, arr):
-        self._pm = _vec_ptr(arr, 3)
-        self._mag = arr
-
-    @property
-    def gps_pos(self):
-        return self._gps_pos
-
-    @gps_pos.setter
-    def gps_pos(self, arr):
-        self._pgp = _vec_ptr(arr, 3)
-        self._gps_pos = arr
-
-    @property
-    def gps_vel(self):
-        return self._gps_vel
-
-    @gps_vel.setter
-    def gps_vel(self, arr):
-        self._pgv = _vec_ptr(arr, 3)
-        self._gps_vel = arr
-
-    # ------------------------------------------------------------------ the scalars (float32)
-    @property
-    def baro_alt(self):
-        return _F32(self._baro_alt)
-
-    @baro_alt.setter
-    def baro_alt(self, v):
-        self._baro_alt = <float> <double> v
-
-    @property
-    def gps_eph(self):
-        return _F32(self._eph)
-
-    @gps_eph.setter
-    def gps_eph(self, v):
-        self._eph = <float> <double> v
-
-    @property
-    def gps_epv(self):
-        return _F32(self._epv)
-
-    @gps_epv.setter
-    def gps_epv(self, v):
-        self._epv = <float> <double> v
-
-    @property
-    def gps_yaw(self):
-        return _F32(self._yaw)
-
-    @gps_yaw.setter
-    def gps_yaw(self, v):
-        self._yaw = <float> <double> v
+    def __getattr__(self, name):
+        # the four scalars, read as numpy float32 scalars as SensorInput holds them (only reports read them:
+        # the drivers write the bound struct directly)
+        i = _SCALARS.get(name)
+        if i is None:
+            raise AttributeError(f"'CSensorInput' object has no attribute {name!r}")
+        return _F32(self._sc[i])
 
     # ------------------------------------------------------------------ binding
     def bind(self, sample) -> None:
@@ -268,11 +207,11 @@ cdef class CSensorInput:
             tmp[3 * i], tmp[3 * i + 1], tmp[3 * i + 2] = old_ptrs[i][0], old_ptrs[i][1], old_ptrs[i][2]
         for i in range(5):
             new_ptrs[i][0], new_ptrs[i][1], new_ptrs[i][2] = tmp[3 * i], tmp[3 * i + 1], tmp[3 * i + 2]
-        self._gyro, self._accel, self._mag, self._gps_pos, self._gps_vel = views
+        self.gyro, self.accel, self.mag, self.gps_pos, self.gps_vel = views
         self._pg, self._pa, self._pm, self._pgp, self._pgv = new_ptrs[0], new_ptrs[1], new_ptrs[2], \
             new_ptrs[3], new_ptrs[4]
-        sample.baro_alt, sample.gps_eph = _F32(self._baro_alt), _F32(self._eph)
-        sample.gps_epv, sample.gps_yaw = _F32(self._epv), _F32(self._yaw)
+        sample.baro_alt, sample.gps_eph = _F32(self._sc[0]), _F32(self._sc[1])
+        sample.gps_epv, sample.gps_yaw = _F32(self._sc[2]), _F32(self._sc[3])
         self._sample = sample
         self._sbuf_obj = buf if base != NULL else None
         self._sbuf = base
@@ -287,12 +226,23 @@ cdef class CSensorInput:
         """The time of the latest complete tick of readings, or -1."""
         return self.t_sensor if self.t_sensor == self.t_encoders else -1
 
+    cdef int _baro(self, double p_hpa) except -1:
+        """An absolute pressure reading (hPa, as the wire gives it): the height above the origin, or refused."""
+        cdef double h = _height(p_hpa)
+        if isfinite(h):
+            self._sc[0] = <float> h
+            self._put_baro()
+            self.updated |= SENS_BARO
+        else:
+            self.rejected += 1
+        return 0
+
     cdef int _put_baro(self) except -1:
         """The new height into the bound struct (where SensorInput sets ``sample.baro_alt``)."""
         if self._sbuf != NULL:
-            self._sbuf[W_BARO] = self._baro_alt
+            self._sbuf[W_BARO] = self._sc[0]
         elif self._sample is not None:
-            self._sample.baro_alt = _F32(self._baro_alt)
+            self._sample.baro_alt = _F32(self._sc[0])
         return 0
 
     # ------------------------------------------------------------------ the frames
@@ -318,13 +268,7 @@ cdef class CSensorInput:
             p[2] = <float> <double> <object> PyTuple_GET_ITEM(f, 9)
             self.updated |= SENS_MAG
         if bits & ABS_PRESSURE_BIT:
-            h = _height(<double> <object> PyTuple_GET_ITEM(f, 10))
-            if isfinite(h):
-                self._baro_alt = <float> h
-                self._put_baro()
-                self.updated |= SENS_BARO
-            else:
-                self.rejected += 1
+            self._baro(<double> <object> PyTuple_GET_ITEM(f, 10))
         self.t_sensor = <object> PyTuple_GET_ITEM(f, 0)
         return 0
 
@@ -348,22 +292,14 @@ cdef class CSensorInput:
 
     def on_hil_sensor(self, f) -> None:
         """``HIL_SENSOR`` wire fields: time, acc[3], gyro[3], mag[3], abs, diff, alt, temp, fields_updated, id."""
-        if type(f) is not tuple:
-            f = tuple(f)
-        if PyTuple_GET_SIZE(f) < 15:
-            raise IndexError("HIL_SENSOR fields: tuple index out of range")
-        self._sensor(f)
+        self._sensor(_fields(f, 15, "HIL_SENSOR"))
 
     def on_encoders(self, f) -> None:
         """``PRUNEFC_HIL_ENCODERS`` wire fields: time, length[4], fold[4].
 
         A non-finite reading is refused (counted in ``rejected``) and the last good one kept; the
         tick still completes on this frame (see ``SensorInput.on_encoders``)."""
-        if type(f) is not tuple:
-            f = tuple(f)
-        if PyTuple_GET_SIZE(f) < 9:
-            raise IndexError("PRUNEFC_HIL_ENCODERS fields: tuple index out of range")
-        self._encoders(f)
+        self._encoders(_fields(f, 9, "PRUNEFC_HIL_ENCODERS"))
 
     def on_hil_gps(self, f) -> None:
         """``HIL_GPS`` wire fields: time, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix_type, sats, id, yaw.
@@ -379,19 +315,19 @@ cdef class CSensorInput:
         p[0], p[1], p[2] = <float> <double> pos[0], <float> <double> pos[1], <float> <double> pos[2]
         p = self._pgv
         p[0], p[1], p[2] = <float> <double> vel[0], <float> <double> vel[1], <float> <double> vel[2]
-        self._eph = <float> <double> (f[4] * 0.01)
-        self._epv = <float> <double> (f[5] * 0.01)
+        self._sc[1] = <float> <double> (f[4] * 0.01)
+        self._sc[2] = <float> <double> (f[5] * 0.01)
         self.updated |= SENS_GPS
         yaw_cdeg = f[14]
         if 0 < yaw_cdeg <= 36000:              # HIL_GPS.yaw: 0 unknown, 36000 north
             deg = (yaw_cdeg % 36000) * 0.01
-            self._yaw = <float> <double> _radians(deg - 360.0 if deg > 180.0 else deg)
+            self._sc[3] = <float> <double> _radians(deg - 360.0 if deg > 180.0 else deg)
             self.updated |= SENS_GPS_YAW
         if self._sbuf != NULL:
-            self._sbuf[W_EPH], self._sbuf[W_EPV], self._sbuf[W_YAW] = self._eph, self._epv, self._yaw
+            self._sbuf[W_EPH], self._sbuf[W_EPV], self._sbuf[W_YAW] = self._sc[1], self._sc[2], self._sc[3]
         elif self._sample is not None:
             smp = self._sample
-            smp.gps_eph, smp.gps_epv, smp.gps_yaw = _F32(self._eph), _F32(self._epv), _F32(self._yaw)
+            smp.gps_eph, smp.gps_epv, smp.gps_yaw = _F32(self._sc[1]), _F32(self._sc[2]), _F32(self._sc[3])
 
     def feed(self, msgid, fields) -> bool:
         """Apply one frame's fields; True if it was a sensor frame."""
@@ -408,17 +344,9 @@ cdef class CSensorInput:
         elif msgid == _MSG_PRUNEFC_HIL_ENCODERS:
             m = MSG_PRUNEFC_HIL_ENCODERS
         if m == MSG_HIL_SENSOR:
-            if type(fields) is not tuple:
-                fields = tuple(fields)
-            if PyTuple_GET_SIZE(fields) < 15:
-                raise IndexError("HIL_SENSOR fields: tuple index out of range")
-            self._sensor(fields)
+            self._sensor(_fields(fields, 15, "HIL_SENSOR"))
         elif m == MSG_PRUNEFC_HIL_ENCODERS:
-            if type(fields) is not tuple:
-                fields = tuple(fields)
-            if PyTuple_GET_SIZE(fields) < 9:
-                raise IndexError("PRUNEFC_HIL_ENCODERS fields: tuple index out of range")
-            self._encoders(fields)
+            self._encoders(_fields(fields, 9, "PRUNEFC_HIL_ENCODERS"))
         elif m == MSG_HIL_GPS:
             self.on_hil_gps(fields)
         else:
@@ -483,13 +411,7 @@ cdef class CSensorInput:
                 self._pm[i] = <float> v[6 + i]
             self.updated |= SENS_MAG
         if bits & ABS_PRESSURE_BIT:
-            h = _height(<double> <float> pressure_hpa)
-            if isfinite(h):
-                self._baro_alt = <float> h
-                self._put_baro()
-                self.updated |= SENS_BARO
-            else:
-                self.rejected += 1
+            self._baro(<double> <float> pressure_hpa)
         self.t_sensor = t
         # PRUNEFC_HIL_ENCODERS: 8 float32 magnitudes sum to a finite double iff each is finite
         ok = True

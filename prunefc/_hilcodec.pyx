@@ -6,26 +6,17 @@ numpy's clip as ``max`` then ``min``: NaN passes, -0.0 stays -0.0; the float32 r
 a C ``(float)`` cast, as numpy's) and return plain floats. ``tests/prunefc/test_hilcodec.py``
 compares both with the numpy reference functions on edge cases.
 """
-from libc.math cimport isfinite
+from prunefc._rotorcodec cimport decode_control, encode_rotor
 
 cdef list _IDLE12 = [0.0] * 12
-
-
-cdef inline double _clip01(double x) noexcept nogil:
-    # Python's max(x, 0.0) keeps x unless 0.0 > x; min(y, 1.0) keeps y unless 1.0 < y
-    if 0.0 > x:
-        x = 0.0
-    if 1.0 < x:
-        x = 1.0
-    return x
 
 
 def rotor_controls(rotor_speed_cmd, double speed_max):
     """The 16 ``HIL_ACTUATOR_CONTROLS.controls`` (float32-exact floats) for four rotor speed commands (rad/s)."""
     cdef double a, b, c, d
     a, b, c, d = rotor_speed_cmd
-    return [<double><float>_clip01(a / speed_max), <double><float>_clip01(b / speed_max),
-            <double><float>_clip01(c / speed_max), <double><float>_clip01(d / speed_max)] + _IDLE12
+    return [<double>encode_rotor(a, speed_max), <double>encode_rotor(b, speed_max),
+            <double>encode_rotor(c, speed_max), <double>encode_rotor(d, speed_max)] + _IDLE12
 
 
 def rotor_commands(controls, double speed_max):
@@ -35,5 +26,5 @@ def rotor_commands(controls, double speed_max):
     out = [0.0, 0.0, 0.0, 0.0]
     for i in range(4):
         c = controls[i]
-        out[i] = _clip01(c) * speed_max if isfinite(c) else 0.0
+        out[i] = decode_control(c, speed_max)
     return out
