@@ -120,3 +120,25 @@ def test_the_c_actuator_frames_are_the_two_framer_encoders():
         packer.pack(0, 0, lengths[:3], folds, controls, 0, 0)
     with pytest.raises(ValueError):          # a layout it does not pack
         _mavscan.ActuatorFrames(act_cls, arm_cls, 1, 1)
+
+
+def test_the_c_actuator_frames_are_what_pymavlink_packs():
+    """The protocol's definition itself: pymavlink's own ``pack`` of both messages at the same sequence."""
+    import pytest
+
+    _mavscan = pytest.importorskip("prunefc._mavscan")
+    arm_cls, act_cls = m.MAVLink_prunefc_hil_arm_controls_message, m.MAVLink_hil_actuator_controls_message
+    packer = _mavscan.ActuatorFrames(arm_cls, act_cls, 1, 1)
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    rng = np.random.default_rng(9)
+    for k in range(300):
+        lengths = rng.uniform(0.1, 0.3, 4).astype(np.float32)
+        folds = rng.uniform(-1.0, 1.0, 4).astype(np.float32)
+        controls = np.zeros(16, dtype=np.float32)
+        controls[:4] = rng.uniform(0.0, 1.0, 4)
+        t, seq = int(rng.integers(0, 1 << 40)), k % 256
+        mav.seq = seq
+        want = arm_cls(t, lengths.tolist(), folds.tolist()).pack(mav)
+        mav.seq = (seq + 1) % 256
+        want += act_cls(t, controls.tolist(), 129, 1).pack(mav)
+        assert packer.pack(seq, t, lengths, folds, controls, 1, 129) == want
