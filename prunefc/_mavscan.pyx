@@ -14,7 +14,7 @@ from cpython.bytearray cimport PyByteArray_AS_STRING, PyByteArray_GET_SIZE
 from cpython.bytes cimport PyBytes_AS_STRING, PyBytes_FromStringAndSize
 from libc.stdint cimport uint8_t, uint16_t, uint32_t, uint64_t
 from libc.string cimport memchr, memcpy
-from prunefc._mavcrc cimport crc_x25
+from prunefc._mavcrc cimport crc_x25, frame_into
 
 
 cdef inline Py_ssize_t _find(const uint8_t *p, Py_ssize_t start, Py_ssize_t n) noexcept nogil:
@@ -126,29 +126,6 @@ cdef class CScanner:
         return out
 
 
-cdef Py_ssize_t _frame_into(uint8_t *o, int seq, int sysid, int compid, uint32_t msgid, uint8_t extra,
-                            const uint8_t *pl, Py_ssize_t plen) noexcept nogil:
-    # one MAVLink 2 frame at o: header, payload without trailing zeros (one kept), CRC; its length
-    while plen > 1 and pl[plen - 1] == 0:
-        plen -= 1
-    o[0] = 0xFD
-    o[1] = <uint8_t>plen
-    o[2] = 0
-    o[3] = 0
-    o[4] = <uint8_t>(seq & 0xFF)
-    o[5] = <uint8_t>sysid
-    o[6] = <uint8_t>compid
-    o[7] = msgid & 0xFF
-    o[8] = (msgid >> 8) & 0xFF
-    o[9] = (msgid >> 16) & 0xFF
-    if plen:
-        memcpy(o + 10, pl, plen)
-    cdef uint16_t crc = crc_x25(&extra, 1, crc_x25(o + 1, 9 + plen, 0xFFFF))
-    o[10 + plen] = crc & 0xFF
-    o[11 + plen] = crc >> 8
-    return 12 + plen
-
-
 def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, bytes payload):
     """:func:`prunefc.mavwire.frame_v2_python` in C: header, payload without trailing zeros (one kept), CRC."""
     cdef Py_ssize_t plen = len(payload)
@@ -157,7 +134,7 @@ def frame_v2(int seq, int sysid, int compid, uint32_t msgid, bytes crc_extra, by
     if plen > 255:
         raise ValueError(f"payload of {plen} bytes: MAVLink 2 carries at most 255")
     cdef uint8_t buf[12 + 255]
-    cdef Py_ssize_t n = _frame_into(buf, seq, sysid, compid, msgid,
+    cdef Py_ssize_t n = frame_into(buf, seq, sysid, compid, msgid,
                                     (<const uint8_t *>PyBytes_AS_STRING(crc_extra))[0],
                                     <const uint8_t *>PyBytes_AS_STRING(payload), plen)
     return PyBytes_FromStringAndSize(<char *>buf, n)
@@ -228,9 +205,9 @@ cdef class ActuatorFrames:
         memcpy(pl, &time_usec, 8)
         memcpy(pl + 8, &lengths[0], 16)
         memcpy(pl + 24, &folds[0], 16)
-        cdef Py_ssize_t n = _frame_into(out, seq, self.sysid, self.compid, self.arm_id, self.arm_extra, pl, 40)
+        cdef Py_ssize_t n = frame_into(out, seq, self.sysid, self.compid, self.arm_id, self.arm_extra, pl, 40)
         memcpy(pl + 8, &flags, 8)
         memcpy(pl + 16, &controls[0], 64)
         pl[80] = mode
-        n += _frame_into(out + n, seq + 1, self.sysid, self.compid, self.act_id, self.act_extra, pl, 81)
+        n += frame_into(out + n, seq + 1, self.sysid, self.compid, self.act_id, self.act_extra, pl, 81)
         return PyBytes_FromStringAndSize(<char *>out, n)

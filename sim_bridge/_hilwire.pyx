@@ -16,7 +16,7 @@ random states.
 from libc.math cimport sqrt, trunc, isfinite, isinf
 from libc.string cimport memcpy
 from libc.stdint cimport uint8_t, uint16_t, uint32_t, uint64_t, int64_t, int32_t, int16_t
-from prunefc._mavcrc cimport crc_x25
+from prunefc._mavcrc cimport frame_into
 
 # constants of the encoding, set once by configure() from the Python module's own values
 cdef double HOME_LAT, HOME_LON, HOME_ALT, EARTH_R, COS_LAT, RAD_TO_DEG, K_MG
@@ -104,27 +104,8 @@ cdef inline int64_t _clip(double value, double lo, double hi) noexcept nogil:
 
 cdef inline int _frame(uint8_t *out, const uint8_t *payload, int size, int which, int seq,
                        uint8_t sysid, uint8_t compid) noexcept nogil:
-    """Header + payload without its trailing zeros (at least one byte kept) + CRC; returns the frame length."""
-    cdef int plen = size
-    while plen > 1 and payload[plen - 1] == 0:
-        plen -= 1
-    cdef uint32_t msgid = MSGID[which]
-    out[0] = 0xFD
-    out[1] = <uint8_t>plen
-    out[2] = 0
-    out[3] = 0
-    out[4] = <uint8_t>(seq & 0xFF)
-    out[5] = sysid
-    out[6] = compid
-    out[7] = msgid & 0xFF
-    out[8] = (msgid >> 8) & 0xFF
-    out[9] = (msgid >> 16) & 0xFF
-    memcpy(out + 10, payload, plen)
-    cdef uint16_t crc = crc_x25(out + 1, 9 + plen, 0xFFFF)
-    crc = crc_x25(&CRC_EXTRA[which], 1, crc)
-    out[10 + plen] = crc & 0xFF
-    out[11 + plen] = crc >> 8
-    return 12 + plen
+    """Frame ``which`` (a configured message) at ``out``; returns the frame length."""
+    return <int>frame_into(out, seq, sysid, compid, MSGID[which], CRC_EXTRA[which], payload, size)
 
 
 def pack_state(uint64_t t, int seq, uint8_t sysid, uint8_t compid, const double[::1] x, const double[::1] lengths, const double[::1] folds,
