@@ -508,14 +508,11 @@ class Firmware:
         self._queue_actuators(t, out, hilcodec.rotor_controls(out.rotor_speed_cmd, self._speed_max))
 
     def _control_step_c(self, now_us: int, t: int) -> None:
-        """:meth:`_control_step` on the sensors through the core's C body (``FlightCore.flight_tick``, called
-        here as ``fast_estimate`` and ``fast_tick`` do, one Python call less each): the same estimate,
-        vehicle logic, control tick and frames, without the Python between the kernels."""
+        """:meth:`_control_step` on the sensors through the core's C body (``FlightCore.flight_tick``): the
+        same estimate, vehicle logic, control tick and frames, without the Python between the kernels."""
         core, veh, s = self.core, self.vehicle, self.state
         ft = core.flight_tick
-        sens = s.sensors
-        vals = ft.estimate(t, sens.updated)      # the estimate is in the measured vector now
-        sens.updated = 0
+        vals = core.fast_estimate(t, s.sensors)      # the estimate is in the measured vector now
         if not ft.healthy or self._est_failed:
             self._check_estimator(core.estimator)
         veh.observe_flat(now_us, vals, s.arms, s.folds)
@@ -523,15 +520,13 @@ class Firmware:
             self._nonfinite_tick()
             return
         self._nonfinite_reported = False
-        out = core.out
-        out.flags = ft.control()
-        self._last_out = out
+        out = self._last_out = core.fast_tick()
         if ft is not self._packer_for:
             self._packer_for = ft
             self._pack_actuators = self.hil.actuator_packer(out.arm_length_cmd, out.fold_cmd, ft.controls)
         pack = self._pack_actuators
         if pack is not None:
-            self._pending_tx = pack(t, self._controls_flags, _HIL_ARMED if veh.armed else _HIL_DISARMED)
+            self._pending_tx = pack(t, self._controls_flags, self._hil_mode())
         else:
             self._pending_tx = self.hil.actuator_frames(t, out.arm_length_cmd, out.fold_cmd, ft.controls,
                                                         self._hil_mode(), self._controls_flags)
@@ -545,22 +540,21 @@ class Firmware:
         """HIL_ACTUATOR_CONTROLS.mode: HIL enabled, and armed when the vehicle is."""
         return _HIL_ARMED if self.vehicle.armed else _HIL_DISARMED
 
-    def _nonfinite_tick(self) -> bool:
+    def _nonfinite_tick(self) -> None:
         """A tick whose state is not finite: said once; the last command is sent again (rotors stopped if
-        the failsafe disarmed). Returns False when there is no command to send yet."""
+        the failsafe disarmed), unless there is none yet."""
         if not self._nonfinite_reported:
             self._nonfinite_reported = True
             what = "state estimate" if self._on_sensors else "plant state"
             self.statustext(f"{what} not finite: not fed to the controller", SEV_ERROR)
         out = self._last_out
         if out is None:
-            return False
+            return
         if not self.vehicle.armed:
             # disarmed by the failsafe: rotors stop, arms keep their commands
             out.rotor_speed_cmd[:] = 0.0
         self._queue_actuators(self.state.time_usec, out, hilcodec.rotor_controls(out.rotor_speed_cmd,
                                                                                  self._speed_max))
-        return True
 
     def _queue_actuators(self, t: int, out, controls) -> None:
         """The tick's two actuator frames for the HIL link, and the vehicle's news for the ground stations."""

@@ -210,7 +210,7 @@ class Scheduler:
             p50, p99 = _p50_p99(ex)
             l50, l99 = _p50_p99(late)
             lmax = float(late.max())
-            load = 100.0 * float(ex.sum()) / (ex.size * task.period_us)
+            load = _load_percent(ex, task.period_us)
         else:
             p50 = p99 = l50 = l99 = lmax = load = 0.0
         return TaskSummary(name=task.name, period_us=task.period_us, runs=st.runs,
@@ -222,12 +222,16 @@ class Scheduler:
     def load_percent(self, task: Task) -> float:
         """The task's ``load_percent`` of :meth:`summary` (its window's time over its periods), without the
         percentiles (SYS_STATUS reads only this, twice a second)."""
-        ex = task.stats.recent_exec_us()
-        return 100.0 * float(ex.sum()) / (ex.size * task.period_us) if ex.size else 0.0
+        return _load_percent(task.stats.recent_exec_us(), task.period_us)
 
     def summaries(self) -> list[TaskSummary]:
         """:meth:`summary` of every task, in registration order."""
         return [self.summary(t) for t in sorted(self.tasks, key=lambda t: t.task_id)]
+
+
+def _load_percent(exec_us: np.ndarray, period_us: int) -> float:
+    """The window's execution time over as many periods, in percent (0 for an empty window)."""
+    return 100.0 * float(exec_us.sum()) / (exec_us.size * period_us) if exec_us.size else 0.0
 
 
 def _p50_p99(a: np.ndarray) -> tuple[float, float]:

@@ -62,17 +62,8 @@ def _sensor_trace(ticks: int) -> tuple[list, list]:
 def _estimator_tick_us(ticks: int, repeats: int, wall: WallClock = SYSTEM) -> float:
     """Mean time of one estimator tick through Cython over a hover's sensor stream (IMU every tick, the
     magnetometer, barometer and GNSS updates at their rates), median of ``repeats`` passes."""
-    from firmware_py.estimator import OnboardEstimator
-
-    rows, bits = _sensor_trace(ticks)
-    samples = []
-    for _ in range(repeats):
-        step = OnboardEstimator().kernel.step_packed
-        t0 = wall.perf_counter()
-        for k in range(ticks):
-            step(1000 * k, rows[k], bits[k])
-        samples.append((wall.perf_counter() - t0) / ticks * 1e6)
-    return float(np.median(samples))
+    probe = KernelProbe(ticks, wall)
+    return float(np.median([probe.estimator_pass() for _ in range(repeats)]))
 
 
 class KernelProbe:
@@ -94,19 +85,25 @@ class KernelProbe:
         self._wall = wall
         self.batch()                                  # warm-up
 
-    def batch(self) -> float:
-        """Microseconds of one estimator tick plus one control tick, the mean over one pass of the stream."""
-        rows, bits, args = self._rows, self._bits, self._args
-        step, tick, clock = self._new_estimator().step_packed, self._ctrl.tick, self._wall.perf_counter
+    def estimator_pass(self) -> float:
+        """Microseconds of one estimator tick, the mean over one pass of the stream through a fresh estimator."""
+        rows, bits = self._rows, self._bits
+        step, clock = self._new_estimator().step_packed, self._wall.perf_counter
         n = len(rows)
         t0 = clock()
         for k in range(n):
             step(1000 * k, rows[k], bits[k])
-        t1 = clock()
+        return (clock() - t0) / n * 1e6
+
+    def batch(self) -> float:
+        """Microseconds of one estimator tick plus one control tick: an estimator pass, then as many ticks."""
+        args, tick, clock = self._args, self._ctrl.tick, self._wall.perf_counter
+        n = len(self._rows)
+        est_us = self.estimator_pass()
+        t0 = clock()
         for _ in range(n):
             tick(*args)
-        t2 = clock()
-        return (t2 - t0) / n * 1e6
+        return est_us + (clock() - t0) / n * 1e6
 
 
 def bench(quick: bool = False, wall: WallClock = SYSTEM) -> dict[str, float | int | str]:

@@ -214,7 +214,7 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
         ft = core.bind_flight_tick(nav, sens.enc_lengths, sens.enc_folds)
         if ft is not None:
             meas_views = (nav[0:3], nav[3:6], nav[6:10], nav[10:13], nav[13:17], nav[17:21])
-            speeds, ft_estimate, ft_control, out = ft.speeds, ft.estimate, ft.control, core.out
+            speeds, fast_estimate, fast_tick, out = ft.speeds, core.fast_estimate, core.fast_tick, core.out
     else:
         ft = None
     # the C plant reads the float32 arm commands as they are (exactly their float64 values: arm_commands)
@@ -241,11 +241,9 @@ def run(airframe, duration_s: float, controller: str = "adrc", kernels: str = "f
                 for msgid, fields in sensor_fields(r):
                     feed(msgid, fields)
         if ft is not None:
-            # FlightCore.fast_estimate then fast_tick, without their two Python frames: estimate() then
-            # tick() on it, in C (the same values)
-            ft_estimate(t_usec, sens.updated)
-            sens.updated = 0
-            out.flags = ft_control()
+            # estimate() then tick() on it, in C (the same values)
+            fast_estimate(t_usec, sens)
+            out = fast_tick()
             meas, rotor_cmd = meas_views, speeds
         else:
             if on_sensors:
