@@ -33,11 +33,12 @@ def _up(pos: np.ndarray) -> np.ndarray:
     return out
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (folders made as needed) and close it; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -104,7 +105,7 @@ def plot_run(result, scn: Scenario, path, mass: float | None = None) -> Path:
         _mark_event(ax, scn.metrics.get("event_t"))
         ax.grid(alpha=0.3)
     fig.suptitle(f"{scn.name} ({scn.figure}): {_label(result)} via {result.transport}")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_attitude_step(results: Sequence, scn: Scenario, path) -> Path:
@@ -121,7 +122,7 @@ def fig_attitude_step(results: Sequence, scn: Scenario, path) -> Path:
         axs[i].plot(tr.time, np.degrees(cmd), color="k", lw=0.8, ls=":", label="command")
     _label_panels(axs, [f"{a} (deg)" for a in ANGLES])
     fig.suptitle(f"{scn.figure}: attitude step response")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_position(results: Sequence, scn: Scenario, path, title: str) -> Path:
@@ -137,7 +138,7 @@ def fig_position(results: Sequence, scn: Scenario, path, title: str) -> Path:
         axs[i].plot(tr.time, sp[:, i], color="k", lw=0.8, ls=":", label="setpoint")
     _label_panels(axs, [f"{a} (m)" for a in AXES], scn.metrics.get("event_t"))
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_deform(results: Sequence, scn: Scenario, path) -> Path:
@@ -165,7 +166,7 @@ def fig_deform(results: Sequence, scn: Scenario, path) -> Path:
         _mark_event(ax, scn.metrics.get("event_t"))
     axs[-1].set_xlabel("time (s)")
     fig.suptitle(f"{scn.figure}: {scn.description}", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_trajectory(results: Sequence, scn: Scenario, path) -> Path:
@@ -185,7 +186,7 @@ def fig_trajectory(results: Sequence, scn: Scenario, path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Fig. 11: trajectory tracking, path at 6 m altitude (top view)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_arms(results: Sequence, scn: Scenario, path, title: str) -> Path:
@@ -205,7 +206,7 @@ def fig_arms(results: Sequence, scn: Scenario, path, title: str) -> Path:
         ax.legend(fontsize=8)
         _mark_event(ax, scn.metrics.get("event_t"))
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_attitude(results: Sequence, scn: Scenario, path, title: str) -> Path:
@@ -217,7 +218,7 @@ def fig_attitude(results: Sequence, scn: Scenario, path, title: str) -> Path:
                         **STYLE[r.controller])
     _label_panels(axs, [f"{a} (deg)" for a in ANGLES], scn.metrics.get("event_t"))
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_wind(by_condition: Mapping[str, Sequence], scenarios: Mapping[str, Scenario], path) -> Path:
@@ -244,7 +245,7 @@ def fig_wind(by_condition: Mapping[str, Sequence], scenarios: Mapping[str, Scena
     axs[1, 0].set_ylabel("horizontal error (cm)")
     axs[0, 0].legend(fontsize=8)
     fig.suptitle("Fig. 14: hover at 3 m, arm 1 folds at 10 s, four wind conditions")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_eso(result, scn: Scenario, path, mass: float) -> Path:
@@ -265,7 +266,7 @@ def fig_eso(result, scn: Scenario, path, mass: float) -> Path:
         _mark_event(ax, scn.metrics.get("event_t"))
     fig.suptitle(f"{scn.figure}: ESO disturbance estimate, wind condition 4"
                  + (f" (correlation {corr:.3f})" if corr is not None else ""))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_pruning(results: Sequence, scn: Scenario, path) -> Path:
@@ -289,7 +290,7 @@ def fig_pruning(results: Sequence, scn: Scenario, path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"{scn.figure}: pruning contact force (shaded: contact)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_mission(results: Sequence, scn: Scenario, path) -> Path:
@@ -333,4 +334,4 @@ def fig_mission(results: Sequence, scn: Scenario, path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle(f"{scn.name}: {Path(scn.mission).name if scn.mission else ''} flown through MAVLink")
-    return _save(fig, path)
+    return save_figure(fig, path)

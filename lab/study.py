@@ -370,13 +370,8 @@ def plot_scaling(scaling: Sequence[dict[str, Any]], path: str | Path) -> Path:
 
 
 def _save(fig: Any, path: str | Path) -> Path:
-    import matplotlib.pyplot as plt
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    from .figures import save_figure      # matplotlib only when a figure is drawn
+    return save_figure(fig, path, dpi=100)
 
 
 # ---------------------------------------------------------------- Markdown
